@@ -472,9 +472,14 @@ impl GridColumns {
 }
 
 /// J_k on the grid points `start..start + out.len()`: the same value as
-/// [`best_move_with`] at every point, computed control-outer / SOC-inner with
-/// the per-control constants hoisted and the interior interpolation inline;
-/// a successor in a boundary cell takes the exact [`lookup`].
+/// [`best_move_with`] at every point, bit for bit, computed control-outer /
+/// SOC-inner with the per-control constants hoisted and the interpolation of
+/// [`interpolate`] inline. The inner loop has no branches (infeasible
+/// transitions are masked to ∞ by selects), so LLVM vectorises it; it is
+/// compiled for AVX-512, for AVX2 + FMA and for the baseline, and the widest
+/// the CPU has is chosen at run time. The same IEEE operations in the same
+/// order in every variant (Rust never contracts a·b + c into an FMA), so the
+/// variants agree bit for bit.
 #[allow(clippy::too_many_arguments)]
 fn stage_kernel(
     input: &DpInput,
@@ -483,7 +488,65 @@ fn stage_kernel(
     cols: &GridColumns,
     start: usize,
     next: &Stage,
-    grid: &[f64],
+    out: &mut [f64],
+) {
+    #[cfg(target_arch = "x86_64")]
+    {
+        if std::arch::is_x86_feature_detected!("avx512f") {
+            // SAFETY: the CPU has AVX-512F (checked just above).
+            return unsafe { stage_kernel_avx512(input, k, controls, cols, start, next, out) };
+        }
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+        {
+            // SAFETY: the CPU has AVX2 and FMA (checked just above).
+            return unsafe { stage_kernel_avx2(input, k, controls, cols, start, next, out) };
+        }
+    }
+    stage_kernel_body(input, k, controls, cols, start, next, out)
+}
+
+/// [`stage_kernel_body`] compiled for AVX-512.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512vl,avx2,fma")]
+#[allow(clippy::too_many_arguments)]
+fn stage_kernel_avx512(
+    input: &DpInput,
+    k: usize,
+    controls: &[(f64, f64)],
+    cols: &GridColumns,
+    start: usize,
+    next: &Stage,
+    out: &mut [f64],
+) {
+    stage_kernel_body(input, k, controls, cols, start, next, out)
+}
+
+/// [`stage_kernel_body`] compiled for AVX2 + FMA.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[allow(clippy::too_many_arguments)]
+fn stage_kernel_avx2(
+    input: &DpInput,
+    k: usize,
+    controls: &[(f64, f64)],
+    cols: &GridColumns,
+    start: usize,
+    next: &Stage,
+    out: &mut [f64],
+) {
+    stage_kernel_body(input, k, controls, cols, start, next, out)
+}
+
+/// The stage kernel's arithmetic, inlined into each ISA variant.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn stage_kernel_body(
+    input: &DpInput,
+    k: usize,
+    controls: &[(f64, f64)],
+    cols: &GridColumns,
+    start: usize,
+    next: &Stage,
     out: &mut [f64],
 ) {
     let end = start + out.len();
@@ -494,6 +557,9 @@ fn stage_kernel(
         (input.soc_max + EPS).min(next.hi + EPS),
     );
     let (imax, imin) = (input.current_max_discharge_a, -input.current_max_charge_a);
+    let nodes = &next.nodes[..];
+    let m = nodes.len();
+    let (g0, inv_dx, lo, hi) = (cols.x[0], next.inv_dx, next.lo, next.hi);
     for &(cost, p) in controls {
         // Signs: I has the sign of P (V + √disc > 0), so R and η are per control.
         let rs = if p > 0.0 {
@@ -511,14 +577,26 @@ fn stage_kernel(
             let disc = v * v - 4.0 * rs[j] * p;
             let i = 2.0 * p / (v + disc.sqrt());
             let x1 = x - eta * i * c;
-            // Infeasible transitions are skipped (masking them measured no faster).
-            if !(disc >= 0.0 && i <= imax && i >= imin && x1 >= x_min && x1 <= x_max) {
-                continue;
-            }
-            let total = cost + interpolate(grid, next, x1);
-            if total < *best {
-                *best = total;
-            }
+            // `&`, not `&&`: no branches. A NaN (disc < 0) fails every compare.
+            let ok = (disc >= 0.0) & (i <= imax) & (i >= imin) & (x1 >= x_min) & (x1 <= x_max);
+            // `interpolate`, as selects.
+            let xc = if x1 < lo { lo } else { x1 };
+            let xc = if xc > hi { hi } else { xc };
+            let pos = (xc - g0) * inv_dx;
+            let pos = if pos > 0.0 { pos } else { 0.0 };
+            let n0 = (pos as i32 as usize).min(m - 2);
+            let w = pos - n0 as f64;
+            // SAFETY: n0 ≤ m − 2, so n0 and n0 + 1 index `nodes` (length m).
+            let (ja, jb) = unsafe { (*nodes.get_unchecked(n0), *nodes.get_unchecked(n0 + 1)) };
+            let future = if w <= SNAP {
+                ja
+            } else if w >= 1.0 - SNAP {
+                jb
+            } else {
+                ja + w * (jb - ja)
+            };
+            let total = if ok { cost + future } else { f64::INFINITY };
+            *best = if total < *best { total } else { *best };
         }
     }
 }
@@ -587,7 +665,6 @@ fn solve_with(
                             &grid_columns,
                             c * KERNEL_CHUNK,
                             next_stage,
-                            &grid,
                             out,
                         )
                     });
@@ -890,6 +967,54 @@ mod tests {
             let fast = solve_with(&input, points, &mut silent, false).unwrap();
             let plain = solve_with(&input, points, &mut silent, true).unwrap();
             assert_eq!(fast, plain, "{points} points");
+        }
+    }
+
+    /// Every ISA variant of the stage kernel this CPU runs gives the baseline's
+    /// values bit for bit, on a real stage with a boundary-line interval.
+    #[test]
+    fn every_kernel_variant_equals_the_baseline_bit_for_bit() {
+        let input = p2_jn1015();
+        let m = 301;
+        let grid: Vec<f64> = (0..m)
+            .map(|i| input.soc_min + (input.soc_max - input.soc_min) * i as f64 / (m - 1) as f64)
+            .collect();
+        let battery: Vec<[f64; 3]> = grid.iter().map(|&x| input.battery_at(x)).collect();
+        let cols = GridColumns::new(&grid, &battery);
+        // A next stage: a smooth cost-to-go on an interval inside the window.
+        let values: Vec<f64> = grid.iter().map(|&x| 40.0 * (0.7 - x).powi(2)).collect();
+        let (lo, hi) = (grid[40] + 0.3 * (grid[1] - grid[0]), grid[260] - 0.7e-3);
+        let next = Stage::new(&grid, values, lo, hi, 5.0, 0.1);
+        let k = input.n_steps() / 2;
+        let controls: Vec<(f64, f64)> = (0..input.n_controls)
+            .filter_map(|u| input.entry(k, u))
+            .map(|(f, p)| (f * input.dt_s[k], p))
+            .collect();
+        let run = |variant: &dyn Fn(&mut [f64])| {
+            let mut out = vec![f64::INFINITY; m];
+            variant(&mut out);
+            out.iter().map(|v| v.to_bits()).collect::<Vec<u64>>()
+        };
+        let base = run(&|out| stage_kernel_body(&input, k, &controls, &cols, 0, &next, out));
+        assert!(base.iter().any(|&b| f64::from_bits(b).is_finite()));
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx512f") {
+                // SAFETY: checked just above.
+                let wide = run(&|out| unsafe {
+                    stage_kernel_avx512(&input, k, &controls, &cols, 0, &next, out)
+                });
+                assert_eq!(wide, base, "AVX-512");
+            }
+            if std::arch::is_x86_feature_detected!("avx2")
+                && std::arch::is_x86_feature_detected!("fma")
+            {
+                // SAFETY: checked just above.
+                let wide = run(&|out| unsafe {
+                    stage_kernel_avx2(&input, k, &controls, &cols, 0, &next, out)
+                });
+                assert_eq!(wide, base, "AVX2");
+            }
         }
     }
 
