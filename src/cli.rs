@@ -4,7 +4,9 @@ use std::fmt;
 
 use std::path::Path;
 
+use hevopt::benchmark::{self, Event, Finished, Matrix, MatrixSpec, Row};
 use hevopt::cycle::{BUILTIN_NAMES, DriveCycle};
+use hevopt::plot::{self, RunTrace};
 use hevopt::powertrain;
 use hevopt::report::{self, CycleListing, CycleReport, RunReport, SimulateReport, TraceSummary};
 use hevopt::sim::{self, SimulationMode};
@@ -275,12 +277,172 @@ pub fn run(
             &report::trajectory_csv(&problem.demands, &result.replay),
         )?;
         write_atomic(&dir.join(format!("{stem}.json")), &report.to_json())?;
+        let trace = RunTrace::new(&result, has_battery, chosen.is_optimum());
+        write_charts(dir, &problem, &[trace])?;
         if !json {
             text.push_str(&format!(
-                "  wrote {}\n",
-                dir.join(format!("{stem}.csv")).display()
+                "  wrote {} and the charts (SVG) in {}\n",
+                dir.join(format!("{stem}.csv")).display(),
+                dir.display()
             ));
         }
     }
     Ok(text)
+}
+
+/// The table format of `hevopt bench`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum TableFormat {
+    /// Markdown.
+    Markdown,
+    /// CSV.
+    Csv,
+    /// JSON.
+    Json,
+}
+
+/// What `hevopt bench` keeps while the runs finish: the rows so far, the
+/// chart traces of each vehicle × cycle, and the first error writing files.
+struct BenchSink {
+    dir: Option<std::path::PathBuf>,
+    rows: Vec<Option<Row>>,
+    /// Per vehicle × cycle: the traces of its finished runs, by slot.
+    traces: Vec<Vec<Option<RunTrace>>>,
+    /// Per vehicle × cycle: slots not yet finished.
+    pending: Vec<usize>,
+    error: Option<Failure>,
+}
+
+impl BenchSink {
+    /// Records a finished run and rewrites the files it changes.
+    fn finish(&mut self, matrix: &Matrix, f: &Finished) {
+        let slot = matrix.slots()[f.index];
+        let pair = slot.vehicle * matrix.cycles().len() + slot.cycle;
+        self.rows[f.index] = Some(f.row.clone());
+        self.pending[pair] -= 1;
+        let position = matrix.slots()[..f.index]
+            .iter()
+            .filter(|s| s.vehicle == slot.vehicle && s.cycle == slot.cycle)
+            .count();
+        if let (Some(result), Some(problem)) = (f.result, f.problem) {
+            self.traces[pair][position] = Some(RunTrace::new(
+                result,
+                problem.battery().is_some(),
+                f.row.optimum,
+            ));
+        }
+        let Some(dir) = self.dir.clone() else {
+            return;
+        };
+        let written = (|| -> Result<(), Failure> {
+            if let (Some(result), Some(problem)) = (f.result, f.problem) {
+                write_atomic(
+                    &dir.join(format!("{}.csv", run_stem(f.row))),
+                    &report::trajectory_csv(&problem.demands, &result.replay),
+                )?;
+            }
+            let mut rows: Vec<Row> = self.rows.iter().flatten().cloned().collect();
+            benchmark::complete(&mut rows);
+            write_atomic(&dir.join("results.json"), &benchmark::to_json(&rows))?;
+            write_atomic(&dir.join("results.csv"), &benchmark::to_csv(&rows))?;
+            write_atomic(&dir.join("results.md"), &benchmark::to_markdown(&rows))?;
+            if self.pending[pair] == 0
+                && let Some(problem) = f.problem
+            {
+                let traces: Vec<RunTrace> = self.traces[pair].iter().flatten().cloned().collect();
+                write_charts(&dir, problem, &traces)?;
+            }
+            Ok(())
+        })();
+        if let Err(e) = written
+            && self.error.is_none()
+        {
+            self.error = Some(e);
+        }
+    }
+}
+
+/// `vehicle_cycle_strategy`, the stem of a run's files.
+fn run_stem(row: &Row) -> String {
+    format!("{}_{}_{}", row.vehicle, row.cycle, row.strategy)
+}
+
+/// Writes the charts of one vehicle × cycle.
+fn write_charts(dir: &Path, problem: &Problem, traces: &[RunTrace]) -> Result<(), Failure> {
+    let charts = plot::vehicle_cycle_charts(problem, traces).map_err(Failure::other)?;
+    for (name, svg) in charts {
+        write_atomic(&dir.join(name), &svg)?;
+    }
+    Ok(())
+}
+
+/// `hevopt bench`.
+pub fn bench(spec: &MatrixSpec, format: TableFormat, out: Option<&Path>, quiet: bool) -> Output {
+    use std::io::IsTerminal;
+    let start = std::time::Instant::now();
+    let matrix = Matrix::load(spec).map_err(Failure::input)?;
+    if let Some(dir) = out {
+        std::fs::create_dir_all(dir)
+            .map_err(|e| Failure::other(anyhow::anyhow!("cannot create {}: {e}", dir.display())))?;
+    }
+    let n = matrix.slots().len();
+    let pairs = matrix.vehicles().len() * matrix.cycles().len();
+    let mut per_pair = vec![0usize; pairs];
+    for s in matrix.slots() {
+        per_pair[s.vehicle * matrix.cycles().len() + s.cycle] += 1;
+    }
+    let sink = std::sync::Mutex::new(BenchSink {
+        dir: out.map(Path::to_path_buf),
+        rows: vec![None; n],
+        traces: per_pair.iter().map(|&k| vec![None; k]).collect(),
+        pending: per_pair,
+        error: None,
+    });
+    let bar = if quiet || !std::io::stderr().is_terminal() {
+        indicatif::ProgressBar::hidden()
+    } else {
+        indicatif::ProgressBar::new(n as u64)
+    };
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{elapsed_precise} [{bar:30}] {pos}/{len} runs, {eta} left  {msg}",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+        .progress_chars("=> "),
+    );
+    let rows = matrix.run(&|event| match event {
+        Event::Building => bar.set_message("building the stage tables"),
+        Event::Started(label) => bar.set_message(label.to_string()),
+        Event::Finished(f) => {
+            if let Ok(mut s) = sink.lock() {
+                s.finish(&matrix, &f);
+            }
+            bar.inc(1);
+        }
+    });
+    bar.finish_and_clear();
+    let sink = sink
+        .into_inner()
+        .map_err(|_| Failure::other(anyhow::anyhow!("a run panicked while writing its files")))?;
+    if let Some(e) = sink.error {
+        return Err(e);
+    }
+    if !quiet {
+        let failed = rows
+            .iter()
+            .filter(|r| r.status != benchmark::RowStatus::Ok)
+            .count();
+        eprintln!(
+            "{n} runs ({failed} did not run) in {:.1} s on {} thread(s){}",
+            start.elapsed().as_secs_f64(),
+            rayon::current_num_threads(),
+            out.map(|d| format!("; wrote {}", d.display()))
+                .unwrap_or_default()
+        );
+    }
+    Ok(match format {
+        TableFormat::Markdown => benchmark::to_markdown(&rows),
+        TableFormat::Csv => benchmark::to_csv(&rows),
+        TableFormat::Json => benchmark::to_json(&rows),
+    })
 }

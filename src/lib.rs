@@ -29,9 +29,11 @@
 //! ```
 #![warn(missing_docs)]
 
+pub mod benchmark;
 pub mod components;
 pub mod cycle;
 pub mod energy;
+pub mod plot;
 pub mod powertrain;
 pub mod report;
 pub mod roadload;

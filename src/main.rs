@@ -60,6 +60,33 @@ enum Command {
         #[arg(long, default_value_t = 0)]
         threads: usize,
     },
+    /// The optimal benchmark: every vehicle × cycle × strategy, with the gap to
+    /// the DP optimum and the fuel saved against the conventional baseline.
+    Bench {
+        /// Vehicle presets or TOML files, comma-separated (default: the hybrid
+        /// presets and `conventional`).
+        #[arg(long, value_delimiter = ',')]
+        vehicles: Option<Vec<String>>,
+        /// Cycles or CSV files, comma-separated (default: every standard cycle).
+        #[arg(long, value_delimiter = ',')]
+        cycles: Option<Vec<String>>,
+        /// Strategy presets or TOML files, comma-separated (default: every preset).
+        #[arg(long, value_delimiter = ',')]
+        strategies: Option<Vec<String>>,
+        /// Table format on stdout.
+        #[arg(long, value_enum, default_value = "md")]
+        format: Format,
+        /// Write results.{json,csv,md}, one trajectory CSV per run and the SVG
+        /// charts into this folder (rewritten as each run finishes).
+        #[arg(long)]
+        out: Option<std::path::PathBuf>,
+        /// Threads (0: all cores); the results do not depend on it.
+        #[arg(long, default_value_t = 0)]
+        threads: usize,
+        /// No progress bar and no summary line on stderr.
+        #[arg(long)]
+        quiet: bool,
+    },
     /// Simulate a vehicle on a cycle with the default control rule.
     Simulate {
         /// A vehicle preset name or a path to a TOML file.
@@ -92,6 +119,13 @@ enum Command {
         #[command(subcommand)]
         action: VehicleAction,
     },
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum Format {
+    Md,
+    Csv,
+    Json,
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -159,6 +193,30 @@ fn main() -> ExitCode {
             threads,
         } => hevopt::Threads::from_count(threads)
             .install(|| cli::run(&vehicle, &cycle, &strategy, soc0, json, out.as_deref())),
+        Command::Bench {
+            vehicles,
+            cycles,
+            strategies,
+            format,
+            out,
+            threads,
+            quiet,
+        } => {
+            let defaults = hevopt::benchmark::MatrixSpec::default();
+            let spec = hevopt::benchmark::MatrixSpec {
+                vehicles: vehicles.unwrap_or(defaults.vehicles),
+                cycles: cycles.unwrap_or(defaults.cycles),
+                strategies: strategies.unwrap_or(defaults.strategies),
+                options: defaults.options,
+            };
+            let format = match format {
+                Format::Md => cli::TableFormat::Markdown,
+                Format::Csv => cli::TableFormat::Csv,
+                Format::Json => cli::TableFormat::Json,
+            };
+            hevopt::Threads::from_count(threads)
+                .install(|| cli::bench(&spec, format, out.as_deref(), quiet))
+        }
         Command::Vehicle { action } => match action {
             VehicleAction::Show { vehicle, json } => cli::vehicle_show(&vehicle, json),
             VehicleAction::Export {

@@ -811,6 +811,10 @@ impl Strategy for Dp {
         &self.name
     }
 
+    fn is_optimum(&self) -> bool {
+        true
+    }
+
     /// Solves the embedded problem, then checks the plan on the plant: the
     /// plant (RC branches, its own losses) ends a little off the embedded
     /// final SOC, so when it misses the target window the embedded window is

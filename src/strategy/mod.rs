@@ -262,6 +262,11 @@ pub trait Strategy: Send + Sync {
 
     /// A control sequence for `problem`.
     fn plan(&self, problem: &Problem, observer: &mut dyn Observer) -> Result<Plan, StrategyError>;
+
+    /// Whether the plan is the optimum the others are measured against (DP).
+    fn is_optimum(&self) -> bool {
+        false
+    }
 }
 
 /// A strategy's run: the plant replay of its plan and its facts.
