@@ -446,3 +446,60 @@ pub fn bench(spec: &MatrixSpec, format: TableFormat, out: Option<&Path>, quiet: 
         TableFormat::Json => benchmark::to_json(&rows),
     })
 }
+
+/// `hevopt problem export`: the embedded one-state DP problem of a vehicle
+/// and cycle as `.npz`.
+pub fn problem_export(vehicle: &str, cycle: &str, options: ProblemOptions, out: &Path) -> Output {
+    let v = Vehicle::load(vehicle).map_err(Failure::input)?;
+    let c = DriveCycle::load(cycle).map_err(Failure::input)?;
+    let problem = Problem::new(v, c, options).map_err(Failure::input)?;
+    let input = strategy::dp::DpInput::from_problem(&problem).map_err(Failure::input)?;
+    strategy::npz::write(&input, out).map_err(Failure::other)?;
+    Ok(format!(
+        "wrote {}: {} steps × {} controls\n",
+        out.display(),
+        input.n_steps(),
+        input.n_controls
+    ))
+}
+
+/// `hevopt dp --problem FILE.npz`: the DP of a problem file (embedded model
+/// only: there is no plant to replay).
+pub fn dp_file(path: &Path, soc_points: usize, json: bool) -> Output {
+    let input = strategy::npz::read(path).map_err(Failure::input)?;
+    let start = std::time::Instant::now();
+    let sol = strategy::dp::solve(&input, soc_points, &mut Silent).map_err(Failure::input)?;
+    let runtime_s = start.elapsed().as_secs_f64();
+    let soc_final = sol.soc.last().copied().unwrap_or(input.soc_initial);
+    if json {
+        let mut s = serde_json::to_string_pretty(&serde_json::json!({
+            "schema_version": report::SCHEMA_VERSION,
+            "problem": path.display().to_string(),
+            "fuel_g": sol.fuel_g,
+            "soc_initial": input.soc_initial,
+            "soc_final": soc_final,
+            "cost_to_go_initial_g": sol.cost_to_go_initial_g,
+            "soc_points": sol.soc_points,
+            "transitions": sol.transitions,
+            "runtime_s": runtime_s,
+            "threads": rayon::current_num_threads(),
+            "controls": sol.controls,
+        }))
+        .unwrap_or_default();
+        s.push('\n');
+        return Ok(s);
+    }
+    Ok(format!(
+        "{}: {} steps × {} controls, {} SOC points\n  fuel {:.4} g (J_0 on the grid {:.4} g), SOC {:.4} → {:.4}; {} transitions in {:.3} s\n",
+        path.display(),
+        input.n_steps(),
+        input.n_controls,
+        sol.soc_points,
+        sol.fuel_g,
+        sol.cost_to_go_initial_g,
+        input.soc_initial,
+        soc_final,
+        sol.transitions,
+        runtime_s
+    ))
+}

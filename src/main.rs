@@ -87,6 +87,26 @@ enum Command {
         #[arg(long)]
         quiet: bool,
     },
+    /// Export a problem (the one-state DP problem as NumPy .npz).
+    Problem {
+        #[command(subcommand)]
+        action: ProblemAction,
+    },
+    /// Solve a DP problem file (.npz, as `problem export` writes it).
+    Dp {
+        /// The problem file.
+        #[arg(long)]
+        problem: std::path::PathBuf,
+        /// SOC grid points over the window.
+        #[arg(long, default_value_t = 1001)]
+        soc_points: usize,
+        /// Threads (0: all cores); the result does not depend on it.
+        #[arg(long, default_value_t = 0)]
+        threads: usize,
+        /// Print JSON (with the control sequence).
+        #[arg(long)]
+        json: bool,
+    },
     /// Simulate a vehicle on a cycle with the default control rule.
     Simulate {
         /// A vehicle preset name or a path to a TOML file.
@@ -119,6 +139,40 @@ enum Command {
         #[command(subcommand)]
         action: VehicleAction,
     },
+}
+
+#[derive(Subcommand)]
+enum ProblemAction {
+    /// Write the embedded one-state DP problem of a vehicle and cycle (arrays in the README).
+    Export {
+        /// A vehicle preset name or a path to a TOML file.
+        #[arg(long)]
+        vehicle: String,
+        /// A built-in cycle name or a path to a CSV file.
+        #[arg(long)]
+        cycle: String,
+        /// Torque-split levels of a parallel hybrid.
+        #[arg(long)]
+        split_levels: Option<usize>,
+        /// Engine power levels of series and power-split hybrids.
+        #[arg(long)]
+        power_levels: Option<usize>,
+        /// The gear: by the shift schedule, or a control.
+        #[arg(long, value_enum, default_value = "schedule")]
+        gear: Gear,
+        /// Initial SOC (default: the middle of the window); the target is the same.
+        #[arg(long)]
+        soc0: Option<f64>,
+        /// The .npz file to write.
+        #[arg(long)]
+        out: std::path::PathBuf,
+    },
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum Gear {
+    Schedule,
+    Control,
 }
 
 #[derive(Clone, Copy, clap::ValueEnum)]
@@ -217,6 +271,38 @@ fn main() -> ExitCode {
             hevopt::Threads::from_count(threads)
                 .install(|| cli::bench(&spec, format, out.as_deref(), quiet))
         }
+        Command::Problem {
+            action:
+                ProblemAction::Export {
+                    vehicle,
+                    cycle,
+                    split_levels,
+                    power_levels,
+                    gear,
+                    soc0,
+                    out,
+                },
+        } => {
+            let mut options = hevopt::strategy::ProblemOptions {
+                soc_initial: soc0,
+                ..Default::default()
+            };
+            let c = &mut options.controls;
+            c.split_levels = split_levels.unwrap_or(c.split_levels);
+            c.power_levels = power_levels.unwrap_or(c.power_levels);
+            c.gear = match gear {
+                Gear::Schedule => hevopt::powertrain::GearChoice::Schedule,
+                Gear::Control => hevopt::powertrain::GearChoice::Control,
+            };
+            cli::problem_export(&vehicle, &cycle, options, &out)
+        }
+        Command::Dp {
+            problem,
+            soc_points,
+            threads,
+            json,
+        } => hevopt::Threads::from_count(threads)
+            .install(|| cli::dp_file(&problem, soc_points, json)),
         Command::Vehicle { action } => match action {
             VehicleAction::Show { vehicle, json } => cli::vehicle_show(&vehicle, json),
             VehicleAction::Export {

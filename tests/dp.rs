@@ -97,3 +97,45 @@ fn run_dp_gives_the_same_bits_on_one_and_two_threads() {
     assert_eq!(one.0.to_bits(), two.0.to_bits());
     assert_eq!(one.1, two.1);
 }
+
+/// `hevopt problem export` → `hevopt dp --problem` gives the optimum of the
+/// direct solve of the same embedded problem, to the bit.
+#[test]
+fn an_exported_problem_solved_from_its_file_gives_the_direct_optimum() {
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("p2_jn1015.npz");
+    assert_cmd::Command::cargo_bin("hevopt")
+        .unwrap()
+        .args([
+            "problem",
+            "export",
+            "--vehicle",
+            "p2",
+            "--cycle",
+            "jn1015",
+            "--out",
+        ])
+        .arg(&file)
+        .assert()
+        .success();
+    let out = assert_cmd::Command::cargo_bin("hevopt")
+        .unwrap()
+        .args(["dp", "--soc-points", "301", "--json", "--problem"])
+        .arg(&file)
+        .assert()
+        .success()
+        .get_output()
+        .stdout
+        .clone();
+    let from_file: serde_json::Value = serde_json::from_slice(&out).unwrap();
+    let problem = problem("p2", "jn1015").unwrap();
+    let input = hevopt::strategy::dp::DpInput::from_problem(&problem).unwrap();
+    let direct = hevopt::strategy::dp::solve(&input, 301, &mut hevopt::strategy::Silent).unwrap();
+    assert_eq!(from_file["fuel_g"].as_f64().unwrap(), direct.fuel_g);
+    assert_eq!(
+        from_file["soc_final"].as_f64().unwrap(),
+        *direct.soc.last().unwrap()
+    );
+    let controls: Vec<usize> = serde_json::from_value(from_file["controls"].clone()).unwrap();
+    assert_eq!(controls, direct.controls);
+}

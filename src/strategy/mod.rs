@@ -9,6 +9,7 @@
 
 pub mod dp;
 pub mod ecms;
+pub mod npz;
 pub mod ool;
 pub mod pmp;
 pub mod preset;

@@ -1,0 +1,214 @@
+//! The one-state DP problem as a NumPy `.npz` file (`hevopt problem export`,
+//! `hevopt dp --problem`): every array of [`DpInput`] under its field name,
+//! f64; `fuel_g_per_s` and `battery_power_w` of shape \[N, U\], the scalars
+//! 0-d. A user can check hevopt's DP with their own code, or bring stage
+//! tables from another tool.
+
+use std::fs::File;
+use std::path::Path;
+
+use ndarray::{Array0, Array1, Array2};
+use ndarray_npy::{NpzReader, NpzWriter};
+
+use super::dp::DpInput;
+
+/// A problem file that cannot be written or read.
+#[derive(Debug, thiserror::Error)]
+#[error("{path}: {message}")]
+pub struct NpzError {
+    /// The file.
+    pub path: String,
+    /// What is wrong (the array and what was expected).
+    pub message: String,
+}
+
+/// The 0-d scalars, in file order.
+const SCALARS: [&str; 9] = [
+    "capacity_ah",
+    "coulombic_efficiency_charge",
+    "current_max_discharge_a",
+    "current_max_charge_a",
+    "soc_min",
+    "soc_max",
+    "soc_initial",
+    "soc_final_min",
+    "soc_final_max",
+];
+
+fn scalars(input: &DpInput) -> [f64; 9] {
+    [
+        input.capacity_ah,
+        input.coulombic_efficiency_charge,
+        input.current_max_discharge_a,
+        input.current_max_charge_a,
+        input.soc_min,
+        input.soc_max,
+        input.soc_initial,
+        input.soc_final_min,
+        input.soc_final_max,
+    ]
+}
+
+/// Writes `input` to `path` (uncompressed, like `numpy.savez`).
+pub fn write(input: &DpInput, path: &Path) -> Result<(), NpzError> {
+    let fail = |message: String| NpzError {
+        path: path.display().to_string(),
+        message,
+    };
+    let n = input.n_steps();
+    let u = input.n_controls;
+    let file = File::create(path).map_err(|e| fail(format!("cannot create: {e}")))?;
+    let mut npz = NpzWriter::new(file);
+    let table = |v: &[f64]| Array2::from_shape_vec((n, u), v.to_vec());
+    let fuel = table(&input.fuel_g_per_s).map_err(|e| fail(e.to_string()))?;
+    let power = table(&input.battery_power_w).map_err(|e| fail(e.to_string()))?;
+    let mut put1 = |name: &str, v: &[f64]| {
+        npz.add_array(name, &Array1::from(v.to_vec()))
+            .map_err(|e| fail(format!("{name}: {e}")))
+    };
+    put1("dt_s", &input.dt_s)?;
+    put1("soc_axis", &input.soc_axis)?;
+    put1("voc_v", &input.voc_v)?;
+    put1("r_discharge_ohm", &input.r_discharge_ohm)?;
+    put1("r_charge_ohm", &input.r_charge_ohm)?;
+    npz.add_array("fuel_g_per_s", &fuel)
+        .map_err(|e| fail(format!("fuel_g_per_s: {e}")))?;
+    npz.add_array("battery_power_w", &power)
+        .map_err(|e| fail(format!("battery_power_w: {e}")))?;
+    for (name, value) in SCALARS.iter().zip(scalars(input)) {
+        npz.add_array(*name, &Array0::from_elem((), value))
+            .map_err(|e| fail(format!("{name}: {e}")))?;
+    }
+    npz.finish().map_err(|e| fail(e.to_string()))?;
+    Ok(())
+}
+
+/// Reads a problem from `path` and validates it: every array present, f64,
+/// of the documented shape; the error names the array and what was expected.
+pub fn read(path: &Path) -> Result<DpInput, NpzError> {
+    let fail = |message: String| NpzError {
+        path: path.display().to_string(),
+        message,
+    };
+    let file = File::open(path).map_err(|e| fail(format!("cannot open: {e}")))?;
+    let mut npz = NpzReader::new(file).map_err(|e| fail(format!("not an .npz file: {e}")))?;
+    let mut get1 = |name: &str| -> Result<Vec<f64>, NpzError> {
+        let a: Array1<f64> = npz
+            .by_name(name)
+            .map_err(|e| fail(format!("array `{name}` (f64, 1-d): {e}")))?;
+        Ok(a.to_vec())
+    };
+    let dt_s = get1("dt_s")?;
+    let soc_axis = get1("soc_axis")?;
+    let voc_v = get1("voc_v")?;
+    let r_discharge_ohm = get1("r_discharge_ohm")?;
+    let r_charge_ohm = get1("r_charge_ohm")?;
+    let mut get2 = |name: &str| -> Result<Array2<f64>, NpzError> {
+        npz.by_name(name)
+            .map_err(|e| fail(format!("array `{name}` (f64, [N, U]): {e}")))
+    };
+    let fuel = get2("fuel_g_per_s")?;
+    let power = get2("battery_power_w")?;
+    if fuel.dim() != power.dim() || fuel.nrows() != dt_s.len() {
+        return Err(fail(format!(
+            "fuel_g_per_s is {:?} and battery_power_w {:?}: both must be [N, U] with N = {} (the length of dt_s)",
+            fuel.dim(),
+            power.dim(),
+            dt_s.len()
+        )));
+    }
+    let mut values = [0.0; 9];
+    for (name, slot) in SCALARS.iter().zip(values.iter_mut()) {
+        let a: Array0<f64> = npz
+            .by_name(name)
+            .map_err(|e| fail(format!("array `{name}` (f64, 0-d): {e}")))?;
+        *slot = a.into_scalar();
+    }
+    let [
+        capacity_ah,
+        coulombic_efficiency_charge,
+        current_max_discharge_a,
+        current_max_charge_a,
+        soc_min,
+        soc_max,
+        soc_initial,
+        soc_final_min,
+        soc_final_max,
+    ] = values;
+    let n_controls = fuel.ncols();
+    let row_major = |a: Array2<f64>| a.as_standard_layout().iter().copied().collect::<Vec<f64>>();
+    let input = DpInput {
+        dt_s,
+        n_controls,
+        fuel_g_per_s: row_major(fuel),
+        battery_power_w: row_major(power),
+        soc_axis,
+        voc_v,
+        r_discharge_ohm,
+        r_charge_ohm,
+        capacity_ah,
+        coulombic_efficiency_charge,
+        current_max_discharge_a,
+        current_max_charge_a,
+        soc_min,
+        soc_max,
+        soc_initial,
+        soc_final_min,
+        soc_final_max,
+    };
+    input.validate().map_err(fail)?;
+    Ok(input)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_problem_survives_the_round_trip_bit_for_bit() {
+        let problem = super::super::Problem::new(
+            crate::vehicle::Vehicle::preset("p2").unwrap(),
+            crate::cycle::DriveCycle::builtin("jn1015").unwrap(),
+            super::super::ProblemOptions::default(),
+        )
+        .unwrap();
+        let input = DpInput::from_problem(&problem).unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("p.npz");
+        write(&input, &path).unwrap();
+        let back = read(&path).unwrap();
+        // NaN ≠ NaN: compare the bits.
+        let bits = |v: &[f64]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&back.fuel_g_per_s), bits(&input.fuel_g_per_s));
+        assert_eq!(bits(&back.battery_power_w), bits(&input.battery_power_w));
+        assert_eq!(back.n_controls, input.n_controls);
+        assert_eq!(back.dt_s, input.dt_s);
+        assert_eq!(scalars(&back), scalars(&input));
+        assert_eq!(
+            (
+                back.soc_axis,
+                back.voc_v,
+                back.r_discharge_ohm,
+                back.r_charge_ohm
+            ),
+            (
+                input.soc_axis,
+                input.voc_v,
+                input.r_discharge_ohm,
+                input.r_charge_ohm
+            )
+        );
+    }
+
+    #[test]
+    fn a_missing_array_is_named() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("bad.npz");
+        let mut npz = NpzWriter::new(File::create(&path).unwrap());
+        npz.add_array("dt_s", &Array1::from(vec![1.0, 1.0]))
+            .unwrap();
+        npz.finish().unwrap();
+        let e = read(&path).unwrap_err().to_string();
+        assert!(e.contains("bad.npz") && e.contains("soc_axis"), "{e}");
+    }
+}
