@@ -320,6 +320,10 @@ impl BenchSink {
         let pair = slot.vehicle * matrix.cycles().len() + slot.cycle;
         self.rows[f.index] = Some(f.row.clone());
         self.pending[pair] -= 1;
+        // Traces feed only the charts of `--out`.
+        let Some(dir) = self.dir.clone() else {
+            return;
+        };
         let position = matrix.slots()[..f.index]
             .iter()
             .filter(|s| s.vehicle == slot.vehicle && s.cycle == slot.cycle)
@@ -331,9 +335,6 @@ impl BenchSink {
                 f.row.optimum,
             ));
         }
-        let Some(dir) = self.dir.clone() else {
-            return;
-        };
         let written = (|| -> Result<(), Failure> {
             if let (Some(result), Some(problem)) = (f.result, f.problem) {
                 write_atomic(
