@@ -211,11 +211,10 @@ fn every_hybrid_strategy_beats_conventional_on_udds_and_none_beats_dp() {
         if r["strategy"] == "dp" {
             assert_eq!(gap, 0.0);
         } else if r["charge_sustaining"] == true {
-            // The DP at 1001 points is within 0.1 % of the discrete optimum
-            // (measured: PMP, which solves the same discrete problem without a
-            // grid, is at most 0.09 % below it).
+            // DP is the optimum up to its grid error (issue 7: −0.05 %;
+            // tests/dp.rs checks every cycle).
             assert!(
-                gap >= -0.1,
+                gap >= -0.05,
                 "{} {}: gap {gap} %",
                 r["vehicle"],
                 r["strategy"]

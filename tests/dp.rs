@@ -10,14 +10,18 @@ use hevopt::strategy::{self, Silent, Strategy, check_charge_sustaining};
 fn dp(points: usize) -> Dp {
     Dp {
         name: "dp".into(),
-        params: DpParams { soc_points: points },
+        params: DpParams::new(points),
     }
 }
 
-/// 1001 vs 2001 SOC points differ by less than this in fuel (issue 6), and
-/// so does the 1001-point optimum from the continuous one: the allowance when
-/// DP is compared with the other strategies.
+/// 1001 vs 2001 SOC points differ by less than this in fuel (issue 6).
 const GRID_ERROR: f64 = 0.002;
+
+/// DP's SOC-corrected fuel is at most this fraction above any other
+/// strategy's that ends charge-sustaining (issue 7: a gap ≥ −0.05 %).
+/// Measured with the final SOC priced at its marginal value: the worst is
+/// PMP on series/jn1015, 0.006 % below DP.
+const OPTIMUM_ALLOWANCE: f64 = 0.0005;
 
 #[test]
 fn dp_is_at_or_below_every_other_strategy_and_charge_sustaining() {
@@ -41,9 +45,17 @@ fn dp_is_at_or_below_every_other_strategy_and_charge_sustaining() {
             let Ok(r) = strategy::run(&p, other.as_ref(), &mut Silent) else {
                 continue;
             };
+            // A run that ends off the window is compared through the SOC
+            // correction alone, whose rates are the run's mean efficiencies,
+            // not the SOC's marginal value: the looser allowance.
+            let allowance = if check_charge_sustaining(&r, 0.001).is_ok() {
+                OPTIMUM_ALLOWANCE
+            } else {
+                GRID_ERROR
+            };
             let fuel = r.replay.totals.corrected_fuel_g;
             assert!(
-                dp_fuel <= fuel * (1.0 + GRID_ERROR),
+                dp_fuel <= fuel * (1.0 + allowance),
                 "{vehicle}/{cycle}: DP {dp_fuel:.2} g above {} {fuel:.2} g",
                 other.name()
             );

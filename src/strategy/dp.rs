@@ -80,6 +80,42 @@ pub struct DpInput {
     pub soc_final_min: f64,
     /// Final window.
     pub soc_final_max: f64,
+    /// Terminal cost on the final SOC inside the final window (zero by default).
+    pub terminal: TerminalCost,
+}
+
+/// A terminal cost on the final SOC x_N, in equivalent fuel \[g\]:
+/// `deficit_g_per_soc`·(x_t − x_N) below the reference x_t and
+/// −`surplus_g_per_soc`·(x_N − x_t) above it. Convex when deficit ≥ surplus
+/// (a deficit is charged at least at what a surplus is credited).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct TerminalCost {
+    /// x_t.
+    pub soc_reference: f64,
+    /// g per unit SOC below x_t.
+    pub deficit_g_per_soc: f64,
+    /// g per unit SOC above x_t.
+    pub surplus_g_per_soc: f64,
+}
+
+impl TerminalCost {
+    /// No terminal cost.
+    pub const NONE: Self = Self {
+        soc_reference: 0.0,
+        deficit_g_per_soc: 0.0,
+        surplus_g_per_soc: 0.0,
+    };
+
+    /// The cost at x_N \[g\].
+    #[inline]
+    pub fn at(&self, x: f64) -> f64 {
+        let d = self.soc_reference - x;
+        if d > 0.0 {
+            self.deficit_g_per_soc * d
+        } else {
+            self.surplus_g_per_soc * d
+        }
+    }
 }
 
 fn interp(axis: &[f64], values: &[f64], x: f64) -> f64 {
@@ -130,6 +166,7 @@ impl DpInput {
             soc_initial: problem.soc_initial,
             soc_final_min: (problem.soc_target - problem.soc_tolerance).max(b.soc_min),
             soc_final_max: (problem.soc_target + problem.soc_tolerance).min(b.soc_max),
+            terminal: TerminalCost::NONE,
         })
     }
 
@@ -177,6 +214,17 @@ impl DpInput {
             && self.coulombic_efficiency_charge <= 1.0)
         {
             return Err("capacity must be positive and η_c in (0, 1]".into());
+        }
+        let t = &self.terminal;
+        if !(t.soc_reference.is_finite()
+            && t.deficit_g_per_soc.is_finite()
+            && t.surplus_g_per_soc.is_finite()
+            && t.deficit_g_per_soc >= t.surplus_g_per_soc)
+        {
+            return Err(format!(
+                "the terminal cost must be finite with deficit ≥ surplus g per SOC, found {} and {}",
+                t.deficit_g_per_soc, t.surplus_g_per_soc
+            ));
         }
         Ok(())
     }
@@ -235,13 +283,15 @@ impl DpInput {
 /// linear interpolation of `nodes` over \[lo, hi\] is the boundary-line
 /// interpolation; every other node is ∞ and queries outside \[lo, hi\] are
 /// infeasible.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, PartialEq)]
 struct Stage {
     /// J at the grid nodes, virtual next to the ends, ∞ elsewhere.
     nodes: Vec<f64>,
     /// Feasible interval (empty when lo > hi).
     lo: f64,
     hi: f64,
+    /// SOC of node 0.
+    origin: f64,
     /// 1 / grid spacing.
     inv_dx: f64,
 }
@@ -260,6 +310,7 @@ impl Stage {
                 nodes,
                 lo: 1.0,
                 hi: 0.0,
+                origin: grid[0],
                 inv_dx: 1.0 / dx,
             };
         }
@@ -295,6 +346,7 @@ impl Stage {
             nodes,
             lo,
             hi,
+            origin: grid[0],
             inv_dx: 1.0 / dx,
         }
     }
@@ -315,6 +367,35 @@ pub struct DpSolution {
     pub soc_points: usize,
     /// State–control transitions evaluated.
     pub transitions: u64,
+    /// The cost-to-go of every step (for export and inspection).
+    #[serde(skip)]
+    pub cost_to_go: CostToGo,
+}
+
+/// J_k(x) of a solved DP: the grid, and per step the nodes and the feasible
+/// interval of the boundary-line method.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CostToGo {
+    stages: Vec<Stage>,
+}
+
+impl CostToGo {
+    /// Steps N.
+    pub fn n_steps(&self) -> usize {
+        self.stages.len()
+    }
+
+    /// J_k(x) \[g\], the fuel from step k on at SOC x (∞ where the final
+    /// window cannot be reached).
+    pub fn at(&self, k: usize, x: f64) -> f64 {
+        lookup(&self.stages[k], x)
+    }
+
+    /// The SOCs from which the final window can be reached at step k (empty
+    /// when lo > hi).
+    pub fn interval(&self, k: usize) -> (f64, f64) {
+        (self.stages[k].lo, self.stages[k].hi)
+    }
 }
 
 /// A DP that cannot be solved.
@@ -352,20 +433,20 @@ const SNAP: f64 = 1e-9;
 /// J_{k+1} at x: linear interpolation of the stage's nodes over its interval
 /// (∞ outside). The stage kernel inlines the same arithmetic.
 #[inline]
-fn lookup(grid: &[f64], stage: &Stage, x: f64) -> f64 {
+fn lookup(stage: &Stage, x: f64) -> f64 {
     if !(x >= stage.lo - EPS && x <= stage.hi + EPS) {
         return f64::INFINITY;
     }
-    interpolate(grid, stage, x)
+    interpolate(stage, x)
 }
 
 /// The interpolation of [`lookup`], for x within the interval's slack.
 #[inline(always)]
-fn interpolate(grid: &[f64], stage: &Stage, x: f64) -> f64 {
+fn interpolate(stage: &Stage, x: f64) -> f64 {
     // Plain comparisons and an i32 conversion: x is finite here, and the
     // NaN-aware max/min and the saturating f64 → usize cast cost more than
     // the arithmetic in the stage kernel (perf).
-    let m = grid.len();
+    let m = stage.nodes.len();
     let xc = if x < stage.lo {
         stage.lo
     } else if x > stage.hi {
@@ -373,7 +454,7 @@ fn interpolate(grid: &[f64], stage: &Stage, x: f64) -> f64 {
     } else {
         x
     };
-    let pos = (xc - grid[0]) * stage.inv_dx;
+    let pos = (xc - stage.origin) * stage.inv_dx;
     let pos = if pos > 0.0 { pos } else { 0.0 };
     let n0 = (pos as i32 as usize).min(m - 2);
     let w = pos - n0 as f64;
@@ -389,12 +470,7 @@ fn interpolate(grid: &[f64], stage: &Stage, x: f64) -> f64 {
 
 /// Best move from x at step k against the next stage: (cost, control, x').
 #[inline]
-fn best_move(
-    input: &DpInput,
-    k: usize,
-    x: f64,
-    next: Option<(&[f64], &Stage)>,
-) -> Option<(f64, usize, f64)> {
+fn best_move(input: &DpInput, k: usize, x: f64, next: Option<&Stage>) -> Option<(f64, usize, f64)> {
     best_move_with(input, k, x, &input.battery_at(x), next)
 }
 
@@ -405,7 +481,7 @@ fn best_move_with(
     k: usize,
     x: f64,
     battery: &[f64; 3],
-    next: Option<(&[f64], &Stage)>,
+    next: Option<&Stage>,
 ) -> Option<(f64, usize, f64)> {
     let mut best: Option<(f64, usize, f64)> = None;
     for (cost, u, x1) in moves(input, k, x, battery, next) {
@@ -424,7 +500,7 @@ fn moves<'a>(
     k: usize,
     x: f64,
     battery: &'a [f64; 3],
-    next: Option<(&'a [f64], &'a Stage)>,
+    next: Option<&'a Stage>,
 ) -> impl Iterator<Item = (f64, usize, f64)> + 'a {
     (0..input.n_controls).filter_map(move |u| {
         let (fuel, p) = input.entry(k, u)?;
@@ -436,9 +512,13 @@ fn moves<'a>(
         let future = match next {
             None => {
                 let in_final = x1 >= input.soc_final_min - EPS && x1 <= input.soc_final_max + EPS;
-                if in_final { 0.0 } else { return None }
+                if in_final {
+                    input.terminal.at(x1)
+                } else {
+                    return None;
+                }
             }
-            Some((grid, stage)) => lookup(grid, stage, x1),
+            Some(stage) => lookup(stage, x1),
         };
         let cost = fuel * input.dt_s[k] + future;
         cost.is_finite().then_some((cost, u, x1))
@@ -559,7 +639,7 @@ fn stage_kernel_body(
     let (imax, imin) = (input.current_max_discharge_a, -input.current_max_charge_a);
     let nodes = &next.nodes[..];
     let m = nodes.len();
-    let (g0, inv_dx, lo, hi) = (cols.x[0], next.inv_dx, next.lo, next.hi);
+    let (g0, inv_dx, lo, hi) = (next.origin, next.inv_dx, next.lo, next.hi);
     for &(cost, p) in controls {
         // Signs: I has the sign of P (V + √disc > 0), so R and η are per control.
         let rs = if p > 0.0 {
@@ -626,30 +706,43 @@ fn solve_with(
     }
     let n = input.n_steps();
     let m = soc_points;
-    let grid: Vec<f64> = (0..m)
-        .map(|i| input.soc_min + (input.soc_max - input.soc_min) * i as f64 / (m - 1) as f64)
-        .collect();
-    // V_oc and R at the grid points, the same at every stage.
-    let grid_battery: Vec<[f64; 3]> = grid.iter().map(|&x| input.battery_at(x)).collect();
-    let grid_columns = GridColumns::new(&grid, &grid_battery);
+    // The window's grid (level 0) and its battery values, reused by every
+    // stage whose feasible interval needs the whole window.
+    let window = StageGrid::new(input, m, 0, 0);
+    let window_columns = window.columns(input);
+    let mut refined: Option<(StageGrid, GridColumns)> = None;
     let mut stages: Vec<Stage> = Vec::with_capacity(n);
-    // The terminal "stage" (after the last step) is the final window with zero cost.
-    let mut next: Option<Stage> = None;
     let mut transitions = 0u64;
     for k in (0..n).rev() {
-        let next_ref = next.as_ref().map(|s| (&grid[..], s));
+        let next = stages.last();
+        let reach = match next {
+            None => (
+                input.soc_final_min.max(input.soc_min),
+                input.soc_final_max.min(input.soc_max),
+            ),
+            Some(stage) => (stage.lo, stage.hi),
+        };
+        let grid = StageGrid::covering(input, k, m, reach);
+        let cols = if grid == window {
+            &window_columns
+        } else {
+            if refined.as_ref().is_none_or(|(g, _)| *g != grid) {
+                refined = Some((grid, grid.columns(input)));
+            }
+            &refined.as_ref().expect("just set").1
+        };
         let mut values = vec![f64::INFINITY; m];
-        match next_ref.filter(|_| !plain) {
+        match next.filter(|_| !plain) {
             // The last step checks the final window itself.
             None => values
                 .par_iter_mut()
-                .zip(&grid)
-                .zip(&grid_battery)
-                .for_each(|((v, &x), battery)| {
-                    *v = best_move_with(input, k, x, battery, next_ref)
-                        .map_or(f64::INFINITY, |b| b.0);
+                .zip(&cols.x)
+                .enumerate()
+                .for_each(|(i, (v, &x))| {
+                    let battery = [cols.v[i], cols.r_dis[i], cols.r_chg[i]];
+                    *v = best_move_with(input, k, x, &battery, next).map_or(f64::INFINITY, |b| b.0);
                 }),
-            Some((_, next_stage)) => {
+            Some(next_stage) => {
                 let controls: Vec<(f64, f64)> = (0..input.n_controls)
                     .filter_map(|u| input.entry(k, u))
                     .map(|(f, p)| (f * input.dt_s[k], p))
@@ -658,50 +751,24 @@ fn solve_with(
                     .par_chunks_mut(KERNEL_CHUNK)
                     .enumerate()
                     .for_each(|(c, out)| {
-                        stage_kernel(
-                            input,
-                            k,
-                            &controls,
-                            &grid_columns,
-                            c * KERNEL_CHUNK,
-                            next_stage,
-                            out,
-                        )
+                        stage_kernel(input, k, &controls, cols, c * KERNEL_CHUNK, next_stage, out)
                     });
             }
         }
         transitions += (m * input.n_controls) as u64;
-        let (lo, hi, j_lo, j_hi) = boundaries(input, k, &grid, &values, next_ref);
-        let stage = Stage::new(&grid, values, lo, hi, j_lo, j_hi);
-        stages.push(stage.clone());
-        next = Some(stage);
+        let (lo, hi, j_lo, j_hi) = boundaries(input, k, &cols.x, &values, next);
+        let stage = Stage::new(&cols.x, values, lo, hi, j_lo, j_hi);
+        stages.push(stage);
         observer.on_progress((n - k) as f64 / n as f64 * 0.95);
     }
     stages.reverse();
-    // Forward pass at the actual SOC.
-    let mut x = input.soc_initial;
-    let mut controls = Vec::with_capacity(n);
-    let mut soc = Vec::with_capacity(n);
-    let mut fuel = 0.0;
-    let j0 = lookup(&grid, &stages[0], x);
-    for k in 0..n {
-        let next_ref = stages.get(k + 1).map(|s| (&grid[..], s));
-        let Some((_, u, x1)) = best_move(input, k, x, next_ref) else {
-            let s = &stages[k];
-            return Err(DpError::Unreachable {
-                initial: input.soc_initial,
-                min: input.soc_final_min,
-                max: input.soc_final_max,
-                step: k,
-                lo: s.lo,
-                hi: s.hi,
-            });
-        };
-        fuel += input.entry(k, u).map_or(0.0, |e| e.0) * input.dt_s[k];
-        controls.push(u);
-        soc.push(x1);
-        x = x1;
-    }
+    let j0 = lookup(&stages[0], input.soc_initial);
+    let (controls, soc) = forward_pass(input, &stages)?;
+    let fuel = controls
+        .iter()
+        .enumerate()
+        .map(|(k, &u)| input.entry(k, u).map_or(0.0, |e| e.0) * input.dt_s[k])
+        .sum();
     observer.on_progress(1.0);
     Ok(DpSolution {
         controls,
@@ -710,7 +777,169 @@ fn solve_with(
         cost_to_go_initial_g: j0,
         soc_points: m,
         transitions,
+        cost_to_go: CostToGo { stages },
     })
+}
+
+/// Dead ends the forward pass may back out of, per step.
+const BACKTRACKS_PER_STEP: usize = 64;
+
+/// The forward pass: from the initial SOC, each step re-minimises
+/// ṁ_f·Δt + J_{k+1}(x_{k+1}) at the actual, off-grid SOC. Where the final
+/// window is narrower than a cell, the SOCs that reach it are many short
+/// intervals, and a cell whose two nodes are feasible can hide a gap: a move
+/// into it finds no feasible move at the next step. The pass then backs out
+/// of that move and takes the next best one (depth first, deterministic,
+/// [`BACKTRACKS_PER_STEP`]·N at most); with windows wider than a cell it
+/// never does. Returns the controls and the SOC after each step.
+fn forward_pass(input: &DpInput, stages: &[Stage]) -> Result<(Vec<usize>, Vec<f64>), DpError> {
+    let n = input.n_steps();
+    let mut xs = Vec::with_capacity(n + 1);
+    xs.push(input.soc_initial);
+    let mut controls: Vec<usize> = Vec::with_capacity(n);
+    let mut dead_ends: Vec<Vec<usize>> = vec![Vec::new(); n];
+    let mut budget = BACKTRACKS_PER_STEP * n;
+    let mut k = 0;
+    while k < n {
+        let x = xs[k];
+        let next = stages.get(k + 1);
+        let battery = input.battery_at(x);
+        let best = moves(input, k, x, &battery, next)
+            .filter(|m| !dead_ends[k].contains(&m.1))
+            .fold(None, |best: Option<(f64, usize, f64)>, m| {
+                if best.is_none_or(|b| m.0 < b.0) {
+                    Some(m)
+                } else {
+                    best
+                }
+            });
+        match best {
+            Some((_, u, x1)) => {
+                controls.push(u);
+                xs.push(x1);
+                k += 1;
+            }
+            None if k > 0 && budget > 0 => {
+                budget -= 1;
+                dead_ends[k].clear();
+                k -= 1;
+                let u = controls.pop().expect("a control per step taken");
+                xs.pop();
+                dead_ends[k].push(u);
+            }
+            None => {
+                let s = &stages[k];
+                return Err(DpError::Unreachable {
+                    initial: input.soc_initial,
+                    min: input.soc_final_min,
+                    max: input.soc_final_max,
+                    step: k,
+                    lo: s.lo,
+                    hi: s.hi,
+                });
+            }
+        }
+    }
+    xs.remove(0);
+    Ok((controls, xs))
+}
+
+/// Finest refinement of a stage grid: cells of the window's spacing / 2^20.
+const MAX_LEVEL: u32 = 20;
+
+/// The grid of one stage: `m` nodes of the window's lattice refined by
+/// 2^`level`, from lattice node `first` on. Level 0, first 0 is the uniform
+/// grid over the SOC window. Near the end of the cycle the SOCs that can
+/// still reach the final window shrink to a narrow interval; the stage's m
+/// nodes are then spread over it (finer cells where the cost-to-go has the
+/// steps and kinks the discrete controls and the hard final window make),
+/// and every coarser lattice node stays a node, so transitions that land on
+/// the window's grid points stay exact.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct StageGrid {
+    soc_min: f64,
+    span: f64,
+    m: usize,
+    level: u32,
+    first: u64,
+}
+
+impl StageGrid {
+    fn new(input: &DpInput, m: usize, level: u32, first: u64) -> Self {
+        Self {
+            soc_min: input.soc_min,
+            span: input.soc_max - input.soc_min,
+            m,
+            level,
+            first,
+        }
+    }
+
+    /// Lattice nodes over the window at this level.
+    fn cells(&self) -> u64 {
+        ((self.m - 1) as u64) << self.level
+    }
+
+    fn points(&self) -> Vec<f64> {
+        let cells = self.cells() as f64;
+        (0..self.m as u64)
+            .map(|i| self.soc_min + self.span * ((self.first + i) as f64 / cells))
+            .collect()
+    }
+
+    fn columns(&self, input: &DpInput) -> GridColumns {
+        let x = self.points();
+        let battery: Vec<[f64; 3]> = x.iter().map(|&x| input.battery_at(x)).collect();
+        GridColumns::new(&x, &battery)
+    }
+
+    /// The finest grid whose nodes cover, with two cells to spare each side,
+    /// an estimate of the SOCs at step k from which some control lands in
+    /// `reach` (the next stage's feasible interval): each control's SOC change
+    /// at the middle of `reach`. The estimate only sets the resolution; the
+    /// stage's interval is then found exactly ([`boundaries`]).
+    fn covering(input: &DpInput, k: usize, m: usize, (a, b): (f64, f64)) -> Self {
+        let window = Self::new(input, m, 0, 0);
+        if a.is_nan() || b.is_nan() || a > b {
+            return window;
+        }
+        let mid = 0.5 * (a + b);
+        let battery = input.battery_at(mid);
+        let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+        for u in 0..input.n_controls {
+            let Some((_, p)) = input.entry(k, u) else {
+                continue;
+            };
+            let Some(x1) = input.step_with(k, mid, p, &battery) else {
+                continue;
+            };
+            let drop = mid - x1;
+            lo = lo.min(a + drop);
+            hi = hi.max(b + drop);
+        }
+        let (lo, hi) = (lo.max(input.soc_min), hi.min(input.soc_max));
+        if lo > hi {
+            return window;
+        }
+        let dx0 = window.span / (m - 1) as f64;
+        let mut level = 0;
+        while level < MAX_LEVEL {
+            let dx = dx0 / f64::from(1u32 << (level + 1));
+            if (hi - lo) / dx + 4.0 > (m - 1) as f64 {
+                break;
+            }
+            level += 1;
+        }
+        if level == 0 {
+            return window;
+        }
+        let grid = Self::new(input, m, level, 0);
+        let dx = dx0 / f64::from(1u32 << level);
+        let below = ((lo - input.soc_min) / dx).floor() - 2.0;
+        let last_first = grid.cells() - (m - 1) as u64;
+        let first = (below.max(0.0) as u64).min(last_first);
+        Self { first, ..grid }
+    }
 }
 
 /// The feasible interval of step k and the exact costs at its ends: from the
@@ -721,7 +950,7 @@ fn boundaries(
     k: usize,
     grid: &[f64],
     values: &[f64],
-    next: Option<(&[f64], &Stage)>,
+    next: Option<&Stage>,
 ) -> (f64, f64, f64, f64) {
     let cost_at = |x: f64| best_move(input, k, x, next).map(|b| b.0);
     // Feasibility stops at the first feasible move: the same answer as
@@ -783,9 +1012,40 @@ fn boundaries(
 pub struct DpParams {
     /// SOC grid points over the window.
     pub soc_points: usize,
+    /// The terminal cost inside the hard final window.
+    #[serde(default)]
+    pub terminal_cost: TerminalSetting,
+    /// g per unit SOC, for `terminal_cost = "fixed"`.
+    #[serde(default)]
+    pub terminal_cost_g_per_soc: Option<f64>,
+}
+
+/// How the DP values the final SOC inside the hard final window.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum TerminalSetting {
+    /// The SOC's marginal fuel value −∂J₀/∂x at the initial SOC, from a
+    /// 101-point pre-solve: the window then rarely binds, and the optimum
+    /// keeps clear of the steps a hard edge puts into the cost-to-go.
+    #[default]
+    Marginal,
+    /// None: the least fuel in the window (the optimum then sits on the
+    /// window's lower edge, where a grid cell costs ≈ 0.1 % of fuel).
+    None,
+    /// `terminal_cost_g_per_soc`.
+    Fixed,
 }
 
 impl DpParams {
+    /// `soc_points` grid points, the final SOC priced at its marginal value.
+    pub fn new(soc_points: usize) -> Self {
+        Self {
+            soc_points,
+            terminal_cost: TerminalSetting::Marginal,
+            terminal_cost_g_per_soc: None,
+        }
+    }
+
     /// Checks the parameters.
     pub fn validate(&self) -> Result<(), String> {
         if !(3..=100_001).contains(&self.soc_points) {
@@ -794,8 +1054,41 @@ impl DpParams {
                 self.soc_points
             ));
         }
-        Ok(())
+        match (self.terminal_cost, self.terminal_cost_g_per_soc) {
+            (TerminalSetting::Fixed, Some(g)) if g.is_finite() && g >= 0.0 => Ok(()),
+            (TerminalSetting::Fixed, Some(g)) => Err(format!(
+                "terminal_cost_g_per_soc must be finite and ≥ 0, found {g}"
+            )),
+            (TerminalSetting::Fixed, None) => {
+                Err("terminal_cost = \"fixed\" needs terminal_cost_g_per_soc".into())
+            }
+            (_, Some(_)) => {
+                Err("terminal_cost_g_per_soc is only read with terminal_cost = \"fixed\"".into())
+            }
+            _ => Ok(()),
+        }
     }
+}
+
+/// Grid points of the pre-solve that prices the final SOC.
+const PRICING_POINTS: usize = 101;
+
+/// The SOC's marginal fuel value at x₀ \[g per unit SOC\], −∂J₀/∂x by a
+/// central difference of two pre-solve cells (one-sided at a window edge);
+/// `None` where J₀ is not finite on both sides.
+pub fn marginal_soc_value(input: &DpInput, observer: &mut dyn Observer) -> Option<f64> {
+    let points = PRICING_POINTS;
+    let plain = DpInput {
+        terminal: TerminalCost::NONE,
+        ..input.clone()
+    };
+    let sol = solve(&plain, points, observer).ok()?;
+    let h = 2.0 * (input.soc_max - input.soc_min) / (points - 1) as f64;
+    let x0 = input.soc_initial;
+    let (a, b) = ((x0 - h).max(input.soc_min), (x0 + h).min(input.soc_max));
+    let (ja, jb) = (sol.cost_to_go.at(0, a), sol.cost_to_go.at(0, b));
+    let slope = -(jb - ja) / (b - a);
+    (ja.is_finite() && jb.is_finite() && slope.is_finite()).then_some(slope.max(0.0))
 }
 
 /// The DP strategy.
@@ -815,15 +1108,31 @@ impl Strategy for Dp {
         true
     }
 
-    /// Solves the embedded problem, then checks the plan on the plant: the
-    /// plant (RC branches, its own losses) ends a little off the embedded
-    /// final SOC, so when it misses the target window the embedded window is
-    /// shifted by the measured offset and the DP solved again (at most
-    /// [`PLANT_CORRECTIONS`] times; the solves are counted in `iterations`).
+    /// Prices the final SOC ([`TerminalSetting`]), solves the embedded
+    /// problem, then checks the plan on the plant: the plant (RC branches,
+    /// its own losses) ends a little off the embedded final SOC, so when it
+    /// misses the target window the embedded window is shifted by the
+    /// measured offset and the DP solved again (at most [`PLANT_CORRECTIONS`]
+    /// times; the solves are counted in `iterations`). `costate0` reports
+    /// ∂J₀/∂x, the DP's counterpart of PMP's λ(0).
     fn plan(&self, problem: &Problem, observer: &mut dyn Observer) -> Result<Plan, StrategyError> {
         let mut input = DpInput::from_problem(problem)?;
         let (lo_limit, hi_limit) = (input.soc_min, input.soc_max);
         let (target, tol) = (problem.soc_target, problem.soc_tolerance);
+        let price = match self.params.terminal_cost {
+            TerminalSetting::None => None,
+            TerminalSetting::Fixed => self.params.terminal_cost_g_per_soc,
+            TerminalSetting::Marginal => marginal_soc_value(&input, &mut super::Silent),
+        };
+        let terminal = |reference: f64| match price {
+            Some(g) => TerminalCost {
+                soc_reference: reference,
+                deficit_g_per_soc: g,
+                surplus_g_per_soc: g,
+            },
+            None => TerminalCost::NONE,
+        };
+        input.terminal = terminal(target);
         let mut evaluations = 0;
         let mut solves = 0;
         loop {
@@ -835,10 +1144,14 @@ impl Strategy for Dp {
             let plant_final = super::ecms::plant_soc_final(problem, &sol.controls)?;
             let miss = plant_final - target;
             if miss.abs() <= tol || solves > PLANT_CORRECTIONS {
+                let x0 = input.soc_initial;
+                let h = 2.0 * (input.soc_max - input.soc_min) / (sol.soc_points - 1) as f64;
+                let (a, b) = ((x0 - h).max(lo_limit), (x0 + h).min(hi_limit));
+                let gradient = (sol.cost_to_go.at(0, b) - sol.cost_to_go.at(0, a)) / (b - a);
                 return Ok(Plan {
                     controls: sol.controls,
                     equivalence_factor: None,
-                    costate0: None,
+                    costate0: gradient.is_finite().then_some(gradient),
                     iterations: Some(solves),
                     evaluations,
                 });
@@ -847,6 +1160,7 @@ impl Strategy for Dp {
             let shift = embedded_final - plant_final;
             input.soc_final_min = (target - tol + shift).max(lo_limit);
             input.soc_final_max = (target + tol + shift).min(hi_limit);
+            input.terminal = terminal(target + shift);
         }
     }
 }
@@ -889,6 +1203,7 @@ mod tests {
             soc_initial: 0.5,
             soc_final_min: final_window.0,
             soc_final_max: final_window.1,
+            terminal: TerminalCost::NONE,
         }
     }
 
@@ -909,6 +1224,7 @@ mod tests {
                 }
                 cost += f * input.dt_s[k];
             }
+            let cost = cost + input.terminal.at(x);
             if ok
                 && x >= input.soc_final_min - 1e-12
                 && x <= input.soc_final_max + 1e-12
@@ -950,6 +1266,79 @@ mod tests {
             );
             assert!(coarse.fuel_g >= exact - 1e-9);
         }
+    }
+
+    /// With a terminal cost (convex, kinked at its reference) the DP still
+    /// equals enumeration: stage cost plus the terminal cost at x_N.
+    #[test]
+    fn dp_with_a_terminal_cost_equals_exhaustive_enumeration() {
+        let mut silent = super::super::Silent;
+        for (window, reference, deficit, surplus) in [
+            ((0.2, 0.8), 0.5, 7.0, 3.0),
+            ((0.2, 0.8), 0.5, 30.0, 30.0),
+            ((0.35, 0.65), 0.6, 12.0, -4.0),
+        ] {
+            let mut input = tiny(window);
+            input.terminal = TerminalCost {
+                soc_reference: reference,
+                deficit_g_per_soc: deficit,
+                surplus_g_per_soc: surplus,
+            };
+            let exact = brute_force(&input).unwrap();
+            let sol = solve(&input, 61, &mut silent).unwrap();
+            let last = *sol.soc.last().unwrap();
+            let total = sol.fuel_g + input.terminal.at(last);
+            assert!(
+                (total - exact).abs() < 1e-9,
+                "{window:?} {deficit}/{surplus}: DP {total} vs {exact}"
+            );
+            assert!((sol.cost_to_go_initial_g - exact).abs() < 1e-9);
+        }
+    }
+
+    /// A final window far narrower than a cell on a real problem (±10⁻⁵ around
+    /// a final SOC known to be reachable): the stage grids refine toward the
+    /// end and the plan lands in it, at 101 and 1001 points. Before the
+    /// refinement, 1001 points reported such windows unreachable.
+    #[test]
+    fn a_final_window_narrower_than_a_cell_is_reached_on_a_real_problem() {
+        let mut silent = super::super::Silent;
+        let mut input = p2_jn1015();
+        let reachable = *solve(&input, 201, &mut silent).unwrap().soc.last().unwrap();
+        input.soc_final_min = reachable - 1e-5;
+        input.soc_final_max = reachable + 1e-5;
+        for points in [101, 1001] {
+            let sol = solve(&input, points, &mut silent).unwrap();
+            let last = *sol.soc.last().unwrap();
+            assert!(
+                (last - reachable).abs() <= 1e-5 + 1e-12,
+                "{points}: ends at {last}, window {reachable} ± 1e-5"
+            );
+        }
+    }
+
+    /// The cost-to-go prices SOC like PMP's costate: −∂J₀/∂x from a 101-point
+    /// solve equals the λ(0) PMP's shooting finds on p2/UDDS within 1 %.
+    #[test]
+    fn the_marginal_soc_value_equals_the_pmp_costate() {
+        let problem = Problem::new(
+            crate::vehicle::Vehicle::preset("p2").unwrap(),
+            crate::cycle::DriveCycle::builtin("udds").unwrap(),
+            super::super::ProblemOptions::default(),
+        )
+        .unwrap();
+        let input = DpInput::from_problem(&problem).unwrap();
+        let price = marginal_soc_value(&input, &mut super::super::Silent).unwrap();
+        let pmp = super::super::preset::load("pmp").unwrap();
+        let lambda0 = pmp
+            .plan(&problem, &mut super::super::Silent)
+            .unwrap()
+            .costate0
+            .unwrap();
+        assert!(
+            ((price + lambda0) / lambda0).abs() < 0.01,
+            "DP {price} g/SOC, PMP λ(0) {lambda0}"
+        );
     }
 
     /// The p2 on the 10-15 mode, a real stage table and battery.

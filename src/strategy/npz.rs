@@ -35,6 +35,18 @@ const SCALARS: [&str; 9] = [
     "soc_final_max",
 ];
 
+/// Optional 0-d scalars (the terminal cost; absent = none).
+const OPTIONAL_SCALARS: [&str; 3] = [
+    "terminal_soc_reference",
+    "terminal_deficit_g_per_soc",
+    "terminal_surplus_g_per_soc",
+];
+
+fn optional_scalars(input: &DpInput) -> [f64; 3] {
+    let t = &input.terminal;
+    [t.soc_reference, t.deficit_g_per_soc, t.surplus_g_per_soc]
+}
+
 fn scalars(input: &DpInput) -> [f64; 9] {
     [
         input.capacity_ah,
@@ -75,7 +87,8 @@ pub fn write(input: &DpInput, path: &Path) -> Result<(), NpzError> {
         .map_err(|e| fail(format!("fuel_g_per_s: {e}")))?;
     npz.add_array("battery_power_w", &power)
         .map_err(|e| fail(format!("battery_power_w: {e}")))?;
-    for (name, value) in SCALARS.iter().zip(scalars(input)) {
+    let all = SCALARS.iter().zip(scalars(input));
+    for (name, value) in all.chain(OPTIONAL_SCALARS.iter().zip(optional_scalars(input))) {
         npz.add_array(*name, &Array0::from_elem((), value))
             .map_err(|e| fail(format!("{name}: {e}")))?;
     }
@@ -135,6 +148,22 @@ pub fn read(path: &Path) -> Result<DpInput, NpzError> {
         soc_final_min,
         soc_final_max,
     ] = values;
+    let names = npz
+        .names()
+        .map_err(|e| fail(format!("not an .npz file: {e}")))?;
+    let mut terminal = [0.0; 3];
+    for (name, slot) in OPTIONAL_SCALARS.iter().zip(terminal.iter_mut()) {
+        if names
+            .iter()
+            .any(|n| n == name || *n == format!("{name}.npy"))
+        {
+            let a: Array0<f64> = npz
+                .by_name(name)
+                .map_err(|e| fail(format!("array `{name}` (f64, 0-d): {e}")))?;
+            *slot = a.into_scalar();
+        }
+    }
+    let [soc_reference, deficit_g_per_soc, surplus_g_per_soc] = terminal;
     let n_controls = fuel.ncols();
     let row_major = |a: Array2<f64>| a.as_standard_layout().iter().copied().collect::<Vec<f64>>();
     let input = DpInput {
@@ -155,6 +184,11 @@ pub fn read(path: &Path) -> Result<DpInput, NpzError> {
         soc_initial,
         soc_final_min,
         soc_final_max,
+        terminal: super::dp::TerminalCost {
+            soc_reference,
+            deficit_g_per_soc,
+            surplus_g_per_soc,
+        },
     };
     input.validate().map_err(fail)?;
     Ok(input)
