@@ -40,11 +40,8 @@ fn dp_is_at_or_below_every_other_strategy_and_charge_sustaining() {
         assert_eq!(best.replay.totals.soc_window_violations, 0);
         let dp_fuel = best.replay.totals.corrected_fuel_g;
         for other in &others {
-            // PMP's shooting does not converge on every combination (see
-            // tests/strategies.rs); where it does not, there is nothing to compare.
-            let Ok(r) = strategy::run(&p, other.as_ref(), &mut Silent) else {
-                continue;
-            };
+            let r = strategy::run(&p, other.as_ref(), &mut Silent)
+                .unwrap_or_else(|e| panic!("{vehicle}/{cycle} {}: {e}", other.name()));
             // A run that ends off the window is compared through the SOC
             // correction alone, whose rates are the run's mean efficiencies,
             // not the SOC's marginal value: the looser allowance.

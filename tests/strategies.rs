@@ -216,6 +216,24 @@ fn assert_stays_within(preset: &str, tolerance: f64) {
     }
 }
 
+/// PMP's shooting on λ(0) meets the target on every pair: where the final
+/// SOC jumps across the window as λ(0) changes in its last digits, the two
+/// sides' decisions are mixed (src/strategy/ecms.rs, `illinois`).
+#[test]
+fn pmp_is_charge_sustaining_on_every_hybrid_and_standard_cycle() {
+    let pmp = strategy::preset::load("pmp").unwrap();
+    for (vehicle, cycle, p) in feasible_hybrid_problems() {
+        let r = strategy::run(&p, pmp.as_ref(), &mut Silent)
+            .unwrap_or_else(|e| panic!("{vehicle}/{cycle}: {e}"));
+        assert!(
+            check_charge_sustaining(&r, 0.001).is_ok(),
+            "{vehicle}/{cycle}: {:?}",
+            check_charge_sustaining(&r, 0.001)
+        );
+        assert!(r.plan.costate0.unwrap() < 0.0, "{vehicle}/{cycle}");
+    }
+}
+
 #[test]
 fn adaptive_ecms_stays_within_a_hundredth_of_the_target_without_knowing_the_cycle() {
     assert_stays_within("aecms", 0.01);

@@ -15,7 +15,17 @@
 //! near-ties flip at one s) the search narrows the jump to two factors
 //! s₋ < s₊ a hair apart, both optimal for the same multiplier, and then
 //! *time-shares* them — s₊ before step k*, s₋ after — with k* found by
-//! bisection; the reported factor is their step-weighted mean.
+//! bisection; the reported factor is their step-weighted mean. Where that
+//! still jumps (the plan after k* follows the SOC, so it changes too), the two
+//! sides' *decisions* are mixed: their plans differ at a few steps, and taking
+//! s₊'s decision at the first j of them, s₋'s elsewhere, moves the final SOC
+//! across in steps of one decision (j by bisection). If one decision alone
+//! jumps across the window (one second of tens of kW moves a small pack's SOC
+//! by more than 0.002), that step takes the least-fuel control whose battery
+//! power lies between the two sides' and lands the plan in the window: with a
+//! Willans engine the Hamiltonian is nearly flat across those controls, so
+//! the result stays at the optimum (PMP lands 0.00–0.16 % above DP on the 10
+//! pairs this closes; measured in the issue 5 note).
 //!
 //! **Adaptive ECMS** (Onori, Serrao, Rizzoni 2016, ch. 5): no knowledge of the
 //! cycle; s follows the SOC: continuously s(t) = s₀ + k_p·(SOC_r − SOC) + k_i·∫(SOC_r − SOC)dt,
@@ -212,7 +222,7 @@ pub(crate) fn illinois(
         Ok((soc - target, controls))
     };
     let ok = |g: f64, c: &Vec<usize>| g.abs() <= tol && !c.is_empty();
-    let (mut g_lo, c_lo) = eval((lo, lo, 0), 0, observer)?;
+    let (mut g_lo, mut c_lo) = eval((lo, lo, 0), 0, observer)?;
     if ok(g_lo, &c_lo) {
         return Ok(Found {
             x: lo,
@@ -226,7 +236,7 @@ pub(crate) fn illinois(
             g_lo + target
         )));
     }
-    let (mut g_hi, c_hi) = eval((hi, hi, 0), 1, observer)?;
+    let (mut g_hi, mut c_hi) = eval((hi, hi, 0), 1, observer)?;
     if ok(g_hi, &c_hi) {
         return Ok(Found {
             x: hi,
@@ -260,6 +270,7 @@ pub(crate) fn illinois(
             lo = x;
             g_lo = g;
             true_lo = g;
+            c_lo = controls;
             if side == -1 {
                 g_hi *= 0.5;
             }
@@ -268,6 +279,7 @@ pub(crate) fn illinois(
             hi = x;
             g_hi = g;
             true_hi = g;
+            c_hi = controls;
             if side == 1 {
                 g_lo *= 0.5;
             }
@@ -299,9 +311,80 @@ pub(crate) fn illinois(
             }
         }
     }
+    // Mixing the decisions of the two sides: the plans at x_lo and x_hi differ
+    // at a set of steps where the two minimisations (nearly) tie; taking x_hi's
+    // decision at the first j of them and x_lo's elsewhere moves the final SOC
+    // from one side to the other in steps of one decision's SOC change.
+    if true_lo < 0.0 && true_hi > 0.0 && c_lo.len() == n && c_hi.len() == n {
+        let differ: Vec<usize> = (0..n).filter(|&k| c_lo[k] != c_hi[k]).collect();
+        let mixed = |j: usize| {
+            let mut c = c_lo.clone();
+            for &k in &differ[..j] {
+                c[k] = c_hi[k];
+            }
+            c
+        };
+        let (mut j_lo, mut j_hi) = (0usize, differ.len());
+        while j_hi - j_lo > 1 {
+            let j = (j_lo + j_hi) / 2;
+            iterations += 1;
+            let controls = mixed(j);
+            let g = plant_soc_final(problem, &controls)? - target;
+            observer.on_iteration(iterations, hi, g + target);
+            if g.abs() <= tol {
+                let x = lo + (hi - lo) * j as f64 / differ.len() as f64;
+                return Ok(Found {
+                    x,
+                    controls,
+                    iterations,
+                });
+            }
+            if g < 0.0 {
+                j_lo = j;
+            } else {
+                j_hi = j;
+            }
+        }
+        // One decision still jumps across the window (a single step's choice
+        // can move the SOC by more than the window with a small battery): at
+        // that step, the controls whose battery power lies between the two
+        // sides' decisions, the least fuel among those that land in the window.
+        if let Some(&k) = differ.get(j_lo) {
+            let base = mixed(j_lo);
+            let t = &problem.table;
+            let (Some((_, p_lo)), Some((_, p_hi))) = (t.get(k, c_lo[k]), t.get(k, c_hi[k])) else {
+                unreachable!("planned controls are feasible")
+            };
+            let (p_min, p_max) = (p_lo.min(p_hi), p_lo.max(p_hi));
+            let mut best: Option<(f64, Vec<usize>)> = None;
+            for u in 0..t.n_controls {
+                let Some((fuel, p)) = t.get(k, u) else {
+                    continue;
+                };
+                if p < p_min || p > p_max || best.as_ref().is_some_and(|b| fuel >= b.0) {
+                    continue;
+                }
+                let mut controls = base.clone();
+                controls[k] = u;
+                iterations += 1;
+                let g = plant_soc_final(problem, &controls)? - target;
+                if g.abs() <= tol {
+                    best = Some((fuel, controls));
+                }
+            }
+            if let Some((_, controls)) = best {
+                let x = lo + (hi - lo) * j_lo as f64 / differ.len() as f64;
+                return Ok(Found {
+                    x,
+                    controls,
+                    iterations,
+                });
+            }
+        }
+    }
     Err(StrategyError::Search(format!(
         "no {what} in the bracket reaches the target SOC {target:.4} within {tol}: the final SOC jumps across it near \
-         {what} = {lo:.6} (from {:+.5} to {:+.5}), and time-sharing the two sides does not close the gap",
+         {what} = {lo:.6} (from {:+.5} to {:+.5}), and neither time-sharing the two sides nor mixing their decisions closes the gap",
         true_lo, true_hi
     )))
 }
