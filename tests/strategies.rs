@@ -62,8 +62,7 @@ fn ecms_instant_minimum_equals_brute_force_at_sampled_steps() {
 
 #[test]
 fn final_soc_rises_with_the_equivalence_factor() {
-    for (vehicle, cycle) in [("p2", "wltc3b"), ("series", "udds"), ("prius", "hwfet")] {
-        let p = problem(vehicle, cycle).unwrap();
+    for (vehicle, cycle, p) in feasible_hybrid_problems() {
         let params = EcmsParams {
             soc_penalty_weight: 2.0,
             ..EcmsParams::default()
@@ -119,6 +118,14 @@ fn bad_strategy_presets_are_rejected_clearly() {
         (
             "name = \"x\"\nkind = \"dp\"\n[dp]\nsoc_points = 2\n",
             "soc_points",
+        ),
+        (
+            "name = \"x\"\nkind = \"dp\"\n[dp]\nsoc_points = 101\nterminal_cost = \"fixed\"\n",
+            "terminal_cost_g_per_soc",
+        ),
+        (
+            "name = \"x\"\nkind = \"dp\"\n[dp]\nsoc_points = 101\nterminal_cost = \"cheap\"\n",
+            "terminal_cost",
         ),
         ("name = \"x\"\nkind = \"pmp\"\n", "[pmp]"),
     ];
