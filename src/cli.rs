@@ -10,7 +10,7 @@ use hevopt::plot::{self, RunTrace};
 use hevopt::powertrain;
 use hevopt::report::{self, CycleListing, CycleReport, RunReport, SimulateReport, TraceSummary};
 use hevopt::sim::{self, SimulationMode};
-use hevopt::strategy::{self, GearOnly, Problem, ProblemOptions, Silent, Strategy};
+use hevopt::strategy::{self, GearOnly, Problem, ProblemOptions, Strategy};
 use hevopt::vehicle::{PRESET_NAMES, Vehicle, preset_toml};
 
 /// A failed command: the error and the exit code it maps to
@@ -261,7 +261,10 @@ pub fn run(
     };
     let tolerance = options.soc_tolerance;
     let problem = Problem::new(v, c, options).map_err(Failure::input)?;
-    let result = strategy::run(&problem, chosen.as_ref(), &mut Silent).map_err(Failure::input)?;
+    let result = {
+        let mut progress = Progress::new(chosen.name());
+        strategy::run(&problem, chosen.as_ref(), &mut progress).map_err(Failure::input)?
+    };
     let report = RunReport::new(&result, has_battery, tolerance);
     let mut text = if json {
         report.to_json()
@@ -377,6 +380,53 @@ fn write_charts(dir: &Path, problem: &Problem, traces: &[RunTrace]) -> Result<()
     Ok(())
 }
 
+/// A strategy's progress on stderr (indicatif), hidden when stderr is not a
+/// terminal: the fraction done and, for searches, the last iterate.
+struct Progress {
+    bar: indicatif::ProgressBar,
+}
+
+impl Progress {
+    const STEPS: u64 = 1000;
+
+    fn new(label: &str) -> Self {
+        use std::io::IsTerminal;
+        let bar = if std::io::stderr().is_terminal() {
+            indicatif::ProgressBar::new(Self::STEPS)
+        } else {
+            indicatif::ProgressBar::hidden()
+        };
+        bar.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{prefix} {elapsed_precise} [{bar:30}] {percent:>3} %, {eta} left  {msg}",
+            )
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+            .progress_chars("=> "),
+        );
+        bar.set_prefix(label.to_string());
+        Self { bar }
+    }
+}
+
+impl strategy::Observer for Progress {
+    fn on_iteration(&mut self, iteration: usize, value: f64, soc_final: f64) {
+        self.bar.set_message(format!(
+            "iteration {iteration}: {value:.6} → SOC {soc_final:.4}"
+        ));
+    }
+
+    fn on_progress(&mut self, fraction: f64) {
+        self.bar
+            .set_position((fraction.clamp(0.0, 1.0) * Self::STEPS as f64) as u64);
+    }
+}
+
+impl Drop for Progress {
+    fn drop(&mut self) {
+        self.bar.finish_and_clear();
+    }
+}
+
 /// `hevopt bench`.
 pub fn bench(spec: &MatrixSpec, format: TableFormat, out: Option<&Path>, quiet: bool) -> Output {
     use std::io::IsTerminal;
@@ -466,11 +516,17 @@ pub fn problem_export(vehicle: &str, cycle: &str, options: ProblemOptions, out: 
 
 /// `hevopt dp --problem FILE.npz`: the DP of a problem file (embedded model
 /// only: there is no plant to replay).
-pub fn dp_file(path: &Path, soc_points: usize, json: bool) -> Output {
+pub fn dp_file(path: &Path, soc_points: usize, json: bool, cost_to_go: Option<&Path>) -> Output {
     let input = strategy::npz::read(path).map_err(Failure::input)?;
     let start = std::time::Instant::now();
-    let sol = strategy::dp::solve(&input, soc_points, &mut Silent).map_err(Failure::input)?;
+    let sol = {
+        let mut progress = Progress::new("dp");
+        strategy::dp::solve(&input, soc_points, &mut progress).map_err(Failure::input)?
+    };
     let runtime_s = start.elapsed().as_secs_f64();
+    if let Some(out) = cost_to_go {
+        strategy::npz::write_cost_to_go(&input, &sol, soc_points, out).map_err(Failure::other)?;
+    }
     let soc_final = sol.soc.last().copied().unwrap_or(input.soc_initial);
     if json {
         let mut s = serde_json::to_string_pretty(&serde_json::json!({

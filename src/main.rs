@@ -106,6 +106,10 @@ enum Command {
         /// Print JSON (with the control sequence).
         #[arg(long)]
         json: bool,
+        /// Also write the cost-to-go map and the policy (.npz) on the grid
+        /// of --soc-points SOCs.
+        #[arg(long)]
+        cost_to_go: Option<std::path::PathBuf>,
     },
     /// Simulate a vehicle on a cycle with the default control rule.
     Simulate {
@@ -301,8 +305,9 @@ fn main() -> ExitCode {
             soc_points,
             threads,
             json,
+            cost_to_go,
         } => hevopt::Threads::from_count(threads)
-            .install(|| cli::dp_file(&problem, soc_points, json)),
+            .install(|| cli::dp_file(&problem, soc_points, json, cost_to_go.as_deref())),
         Command::Vehicle { action } => match action {
             VehicleAction::Show { vehicle, json } => cli::vehicle_show(&vehicle, json),
             VehicleAction::Export {

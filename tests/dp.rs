@@ -148,3 +148,61 @@ fn an_exported_problem_solved_from_its_file_gives_the_direct_optimum() {
     let controls: Vec<usize> = serde_json::from_value(from_file["controls"].clone()).unwrap();
     assert_eq!(controls, direct.controls);
 }
+
+/// `hevopt dp --cost-to-go` writes J_k(x) and the policy on the uniform grid:
+/// J_0 at the initial SOC is the solution's J_0, the policy there is the
+/// plan's first control, and the policy is −1 exactly where J is +inf.
+#[test]
+fn the_cost_to_go_map_and_policy_are_exported() {
+    use ndarray::{Array1, Array2};
+    use ndarray_npy::NpzReader;
+    let dir = tempfile::tempdir().unwrap();
+    let problem_file = dir.path().join("p2_jn1015.npz");
+    let map_file = dir.path().join("ctg.npz");
+    let p = problem("p2", "jn1015").unwrap();
+    let input = hevopt::strategy::dp::DpInput::from_problem(&p).unwrap();
+    hevopt::strategy::npz::write(&input, &problem_file).unwrap();
+    let out = assert_cmd::Command::cargo_bin("hevopt")
+        .unwrap()
+        .args(["dp", "--soc-points", "301", "--json", "--problem"])
+        .arg(&problem_file)
+        .arg("--cost-to-go")
+        .arg(&map_file)
+        .assert()
+        .success()
+        .get_output()
+        .stdout
+        .clone();
+    let doc: serde_json::Value = serde_json::from_slice(&out).unwrap();
+    let mut npz = NpzReader::new(std::fs::File::open(&map_file).unwrap()).unwrap();
+    let grid: Array1<f64> = npz.by_name("soc_grid").unwrap();
+    let cost: Array2<f64> = npz.by_name("cost_to_go_g").unwrap();
+    let policy: Array2<i64> = npz.by_name("policy").unwrap();
+    let lo: Array1<f64> = npz.by_name("interval_min").unwrap();
+    let hi: Array1<f64> = npz.by_name("interval_max").unwrap();
+    let n = input.n_steps();
+    assert_eq!(cost.dim(), (n, 301));
+    assert_eq!(policy.dim(), (n, 301));
+    assert_eq!((lo.len(), hi.len()), (n, n));
+    // The window's middle is the initial SOC and grid point 150.
+    assert!((grid[150] - input.soc_initial).abs() < 1e-12);
+    let j0 = doc["cost_to_go_initial_g"].as_f64().unwrap();
+    assert!(
+        (cost[[0, 150]] - j0).abs() < 1e-6,
+        "{} vs {j0}",
+        cost[[0, 150]]
+    );
+    assert_eq!(policy[[0, 150]], doc["controls"][0].as_i64().unwrap());
+    for ((k, i), &j) in cost.indexed_iter() {
+        assert_eq!(
+            j.is_infinite(),
+            policy[[k, i]] < 0,
+            "step {k}, SOC {}",
+            grid[i]
+        );
+        assert!(!j.is_nan());
+        if j.is_finite() {
+            assert!(grid[i] >= lo[k] - 1e-12 && grid[i] <= hi[k] + 1e-12);
+        }
+    }
+}

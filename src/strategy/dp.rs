@@ -396,6 +396,12 @@ impl CostToGo {
     pub fn interval(&self, k: usize) -> (f64, f64) {
         (self.stages[k].lo, self.stages[k].hi)
     }
+
+    /// The optimal control at step k from SOC x (the forward pass's
+    /// minimisation against J_{k+1}), `None` where none reaches the final window.
+    pub fn policy(&self, input: &DpInput, k: usize, x: f64) -> Option<usize> {
+        best_move(input, k, x, self.stages.get(k + 1)).map(|m| m.1)
+    }
 }
 
 /// A DP that cannot be solved.

@@ -96,6 +96,55 @@ pub fn write(input: &DpInput, path: &Path) -> Result<(), NpzError> {
     Ok(())
 }
 
+/// Writes the cost-to-go map and the policy of a solved DP to `path`, on a
+/// uniform grid of `points` SOCs over the window: `soc_grid[M]`,
+/// `cost_to_go_g[N, M]` (J_k(x) in g, +inf where the final window cannot be
+/// reached), `policy[N, M]` (i64, the optimal control index, −1 where none),
+/// `interval_min[N]`, `interval_max[N]` (the SOCs from which the final window
+/// can be reached, exact ends). Rows are steps k = 0..N−1.
+pub fn write_cost_to_go(
+    input: &DpInput,
+    solution: &super::dp::DpSolution,
+    points: usize,
+    path: &Path,
+) -> Result<(), NpzError> {
+    let fail = |message: String| NpzError {
+        path: path.display().to_string(),
+        message,
+    };
+    let ctg = &solution.cost_to_go;
+    let n = ctg.n_steps();
+    let m = points.max(2);
+    let grid: Vec<f64> = (0..m)
+        .map(|i| input.soc_min + (input.soc_max - input.soc_min) * i as f64 / (m - 1) as f64)
+        .collect();
+    let mut cost = Array2::<f64>::zeros((n, m));
+    let mut policy = Array2::<i64>::zeros((n, m));
+    for k in 0..n {
+        for (i, &x) in grid.iter().enumerate() {
+            cost[[k, i]] = ctg.at(k, x);
+            policy[[k, i]] = ctg
+                .policy(input, k, x)
+                .map_or(-1, |u| i64::try_from(u).unwrap_or(-1));
+        }
+    }
+    let (lo, hi): (Vec<f64>, Vec<f64>) = (0..n).map(|k| ctg.interval(k)).unzip();
+    let file = File::create(path).map_err(|e| fail(format!("cannot create: {e}")))?;
+    let mut npz = NpzWriter::new(file);
+    npz.add_array("soc_grid", &Array1::from(grid))
+        .map_err(|e| fail(format!("soc_grid: {e}")))?;
+    npz.add_array("cost_to_go_g", &cost)
+        .map_err(|e| fail(format!("cost_to_go_g: {e}")))?;
+    npz.add_array("policy", &policy)
+        .map_err(|e| fail(format!("policy: {e}")))?;
+    npz.add_array("interval_min", &Array1::from(lo))
+        .map_err(|e| fail(format!("interval_min: {e}")))?;
+    npz.add_array("interval_max", &Array1::from(hi))
+        .map_err(|e| fail(format!("interval_max: {e}")))?;
+    npz.finish().map_err(|e| fail(e.to_string()))?;
+    Ok(())
+}
+
 /// Reads a problem from `path` and validates it: every array present, f64,
 /// of the documented shape; the error names the array and what was expected.
 pub fn read(path: &Path) -> Result<DpInput, NpzError> {
