@@ -33,6 +33,7 @@ pub mod benchmark;
 pub mod components;
 pub mod cycle;
 pub mod energy;
+pub mod fit;
 pub mod plot;
 pub mod powertrain;
 pub mod report;

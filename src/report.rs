@@ -648,6 +648,9 @@ pub struct RunReport {
     pub engine_starts: usize,
     /// Energy balance \[J\].
     pub energy_j: crate::sim::EnergyBalance,
+    /// The convex program (convex strategy only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub convex: Option<crate::strategy::convex::ConvexFacts>,
 }
 
 impl RunReport {
@@ -678,6 +681,7 @@ impl RunReport {
             engine_on_s: t.engine_on_s,
             engine_starts: t.engine_starts,
             energy_j: t.energy,
+            convex: r.plan.convex.clone(),
         }
     }
 
@@ -722,6 +726,21 @@ impl RunReport {
             out.push_str(&format!(
                 "  λ(0) = {l:.1} g ({} iterations)\n",
                 self.iterations.unwrap_or(0)
+            ));
+        }
+        if let Some(c) = &self.convex {
+            out.push_str(&format!(
+                "  convex program ({} modes): {}, {} iterations, {:.3} s; optimum on the fits {:.1} g; per-step fits R² ≥ {:.4}, max error {:.4} g/s; battery cone {} (largest slack {:.3} W at step {})\n",
+                c.mode_plan_strategy,
+                c.solver_status,
+                c.solver_iterations,
+                c.solve_time_s,
+                c.objective_fuel_g,
+                c.fit_r2_min,
+                c.fit_max_error_g_per_s,
+                if c.relaxation_tight { "tight" } else { "NOT tight" },
+                c.cone_slack_max_w,
+                c.cone_slack_step
             ));
         }
         out.push_str(&format!(

@@ -113,7 +113,16 @@ fn bad_strategy_presets_are_rejected_clearly() {
             "name = \"x\"\nkind = \"ecms\"\n[ecms]\nequivalence_bracket = [3.0, 3.0]\nmax_iterations = 10\n",
             "equivalence_bracket",
         ),
-        ("name = \"x\"\nkind = \"convex\"\n", "unknown variant"),
+        ("name = \"x\"\nkind = \"nonsense\"\n", "unknown variant"),
+        ("name = \"x\"\nkind = \"convex\"\n", "[convex]"),
+        (
+            "name = \"x\"\nkind = \"convex\"\n[convex]\nmodes = \"dp\"\ndp_soc_points = 2\nmax_iterations = 100\n",
+            "dp_soc_points",
+        ),
+        (
+            "name = \"x\"\nkind = \"convex\"\n[convex]\nmodes = \"guess\"\ndp_soc_points = 101\nmax_iterations = 100\n",
+            "modes",
+        ),
         ("name = \"x\"\nkind = \"dp\"\n", "[dp]"),
         (
             "name = \"x\"\nkind = \"dp\"\n[dp]\nsoc_points = 2\n",

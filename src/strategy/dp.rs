@@ -1160,6 +1160,7 @@ impl Strategy for Dp {
                     costate0: gradient.is_finite().then_some(gradient),
                     iterations: Some(solves),
                     evaluations,
+                    convex: None,
                 });
             }
             // Plant ≈ embedded + offset: aim the embedded final SOC at target − offset.

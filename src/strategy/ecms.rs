@@ -419,6 +419,7 @@ impl Strategy for Ecms {
             costate0: None,
             iterations: Some(found.iterations),
             evaluations,
+            convex: None,
         })
     }
 }
@@ -539,6 +540,7 @@ impl Strategy for AdaptiveEcms {
             costate0: None,
             iterations: None,
             evaluations,
+            convex: None,
         })
     }
 }

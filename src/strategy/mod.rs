@@ -7,6 +7,7 @@
 //! the plan through the plant, so every figure a strategy reports is measured
 //! the same way ([`RunResult`]).
 
+pub mod convex;
 pub mod dp;
 pub mod ecms;
 pub mod npz;
@@ -211,6 +212,8 @@ pub struct Plan {
     pub iterations: Option<usize>,
     /// Model evaluations (stage-table reads and battery steps).
     pub evaluations: u64,
+    /// The convex program's facts (convex strategy).
+    pub convex: Option<convex::ConvexFacts>,
 }
 
 /// A strategy that cannot plan.
@@ -410,6 +413,7 @@ impl Strategy for GearOnly {
             costate0: None,
             iterations: None,
             evaluations: (t.n_steps * t.n_controls) as u64,
+            convex: None,
         })
     }
 }

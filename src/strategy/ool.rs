@@ -142,6 +142,7 @@ impl Strategy for OolRule {
             costate0: None,
             iterations: None,
             evaluations,
+            convex: None,
         })
     }
 }

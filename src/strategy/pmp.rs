@@ -149,6 +149,7 @@ impl Strategy for Pmp {
             costate0: Some(-found.x * scale),
             iterations: Some(found.iterations),
             evaluations,
+            convex: None,
         })
     }
 }

@@ -5,6 +5,7 @@ use std::path::Path;
 use serde::Deserialize;
 
 use super::Strategy;
+use super::convex::{Convex, ConvexParams};
 use super::dp::{Dp, DpParams};
 use super::ecms::{AdaptiveEcms, AdaptiveParams, Ecms, EcmsParams};
 use super::ool::{OolParams, OolRule};
@@ -12,7 +13,7 @@ use super::pmp::{Pmp, PmpParams};
 use crate::source::{Source, locate_toml_error};
 
 /// The presets embedded in the binary.
-pub const PRESET_NAMES: [&str; 5] = ["ool", "ecms", "aecms", "pmp", "dp"];
+pub const PRESET_NAMES: [&str; 6] = ["ool", "ecms", "aecms", "pmp", "dp", "convex"];
 
 /// The TOML text of a preset.
 pub fn preset_toml(name: &str) -> Option<&'static str> {
@@ -22,6 +23,7 @@ pub fn preset_toml(name: &str) -> Option<&'static str> {
         "aecms" => include_str!("../../strategies/aecms.toml"),
         "pmp" => include_str!("../../strategies/pmp.toml"),
         "dp" => include_str!("../../strategies/dp.toml"),
+        "convex" => include_str!("../../strategies/convex.toml"),
         _ => return None,
     })
 }
@@ -68,6 +70,7 @@ enum Kind {
     Aecms,
     Pmp,
     Dp,
+    Convex,
 }
 
 #[derive(Deserialize)]
@@ -80,6 +83,7 @@ struct PresetFile {
     aecms: Option<AdaptiveParams>,
     pmp: Option<PmpParams>,
     dp: Option<DpParams>,
+    convex: Option<ConvexParams>,
 }
 
 /// A strategy from a preset name or a TOML file.
@@ -146,6 +150,8 @@ pub fn parse(source: Source, text: &str) -> Result<Box<dyn Strategy>, PresetErro
         f.ecms.is_some(),
         f.aecms.is_some(),
         f.pmp.is_some(),
+        f.dp.is_some(),
+        f.convex.is_some(),
     ];
     if sections.iter().filter(|&&x| x).count() > 1 {
         return Err(PresetError::Invalid {
@@ -197,6 +203,15 @@ pub fn parse(source: Source, text: &str) -> Result<Box<dyn Strategy>, PresetErro
             let params = f.dp.expect("checked");
             params.validate().map_err(|m| invalid("dp", m))?;
             Box::new(Dp {
+                name: f.name,
+                params,
+            })
+        }
+        Kind::Convex => {
+            need(f.convex.is_some(), "convex")?;
+            let params = f.convex.expect("checked");
+            params.validate().map_err(|m| invalid("convex", m))?;
+            Box::new(Convex {
                 name: f.name,
                 params,
             })

@@ -15,6 +15,7 @@ pub fn problem(vehicle: &str, cycle: &str) -> Result<Problem, ProblemError> {
 
 /// Every hybrid preset × standard cycle it can follow (the prius cannot
 /// follow US06: README "cannot follow"), with its problem.
+#[allow(dead_code)] // not every test file uses it
 pub fn feasible_hybrid_problems() -> Vec<(&'static str, &'static str, Problem)> {
     let mut out = Vec::new();
     for vehicle in hevopt::vehicle::HYBRID_PRESETS {

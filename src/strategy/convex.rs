@@ -1,0 +1,677 @@
+//! Convex energy management (Murgovski, Johannesson, Egardt; Nüesch,
+//! Elbert, Flankl, Onder, Guzzella 2014): for a fixed engine on/off and gear
+//! sequence, the optimum of the continuous power split as a second-order cone
+//! program solved with clarabel, cross-checking DP without a SOC grid.
+//!
+//! **The modes** (engine on/off, gear per step) come from DP's plan or the
+//! OOL rule's ([`ModeSource`]). At step k the controls of that mode are the
+//! stage table's samples of the embedded model — the engine map at that
+//! step's engine speed composed with the machines' and the gearbox's losses —
+//! with their battery terminal power P_b and fuel rate.
+//!
+//! **Per step, convex models fitted by least squares** (faer,
+//! [`crate::fit::convex_quadratic`]): with the engine on, ṁ_f,k ≈ a₀ + a₁·P_b +
+//! a₂·P_b², a₂ ≥ 0, over the mode's samples that burn fuel within a trust
+//! region around the mode plan's own P_b (±15 % of the mode's power range,
+//! halved while R² < 0.99: one quadratic over the whole range misses the
+//! curvature at full load and where a clutch slips, and cost 3 % of fuel);
+//! P_b is bounded to that region. The fits' smallest R² and largest error are
+//! reported, and so are the engine map's own per-speed quadratic fits
+//! ([`engine_fuel_fit`]). With the engine off (or too few samples) P_b is fixed
+//! and the fuel is its sample's. The per-step fit is of the composed
+//! powertrain (engine at that step's speed, machines, gears, as the stage
+//! table holds them), not of the engine and machine maps separately: one
+//! convex model per step that is exactly the embedded model's at its samples.
+//!
+//! **The battery** (seed (2.33)–(2.37), zero-RC, V_oc and R at the target SOC):
+//! chemical power P_c = V_oc·I = P⁺ − P⁻ (P⁺, P⁻ ≥ 0, discharge and charge),
+//! internal loss R·I², so P_c − P_b = ρ_d·P⁺² + ρ_c·P⁻² with ρ = R/V_oc²; relaxed
+//! to P_c − P_b ≥ ρ_d·P⁺² + ρ_c·P⁻², a rotated second-order cone
+//! ‖(2√ρ_d P⁺, 2√ρ_c P⁻, y − 1)‖ ≤ y + 1, y = P_c − P_b. Stored energy E
+//! (E = 3.6·Q·V_oc·SOC kJ) follows E_{k+1} = E_k − Δt_k·(P⁺ − η_c·P⁻): linear.
+//! Window and current limits are bounds; the final energy equals the target's.
+//! Units inside the program: kW, kJ, s (for conditioning).
+//!
+//! **Tightness.** At the optimum the cone should be active (the relaxation
+//! exact): the largest slack y − ρ_d P⁺² − ρ_c P⁻² is reported in W, and the
+//! result says whether it is below [`TIGHT_W`].
+//!
+//! **Back to controls.** At each step the mode's control whose embedded SOC
+//! step lands nearest the optimum's energy trajectory (so rounding errors do
+//! not accumulate); the plan is replayed on the plant like every strategy, and
+//! when the plant misses the target window the final energy is shifted by the
+//! measured offset and the program solved again (as DP does).
+
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, SolverStatus, SupportedConeT};
+use serde::Serialize;
+
+use super::dp::{Dp, DpParams};
+use super::{Observer, Plan, Problem, Strategy, StrategyError};
+use crate::fit::{ConvexQuadratic, convex_quadratic, engine_fuel_fit};
+
+/// Speeds × torques of the engine-map fit reported with every run.
+const ENGINE_FIT_SPEEDS: usize = 20;
+const ENGINE_FIT_TORQUES: usize = 40;
+
+/// Where the engine on/off and gear sequence comes from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ModeSource {
+    /// DP's plan (at `dp_soc_points`).
+    Dp,
+    /// The OOL rule's plan (`strategies/ool.toml`).
+    Ool,
+}
+
+/// Parameters of the convex strategy.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ConvexParams {
+    /// Source of the modes.
+    pub modes: ModeSource,
+    /// SOC points of the DP that gives the modes.
+    pub dp_soc_points: usize,
+    /// Interior-point iterations at most.
+    pub max_iterations: u32,
+}
+
+impl ConvexParams {
+    /// Checks the parameters.
+    pub fn validate(&self) -> Result<(), String> {
+        if !(3..=100_001).contains(&self.dp_soc_points) {
+            return Err(format!(
+                "dp_soc_points must be in 3–100001, found {}",
+                self.dp_soc_points
+            ));
+        }
+        if !(1..=10_000).contains(&self.max_iterations) {
+            return Err(format!(
+                "max_iterations must be in 1–10000, found {}",
+                self.max_iterations
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// A cone slack below this (W) counts as tight.
+pub const TIGHT_W: f64 = 1.0;
+
+/// What the convex strategy found, beside the controls.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ConvexFacts {
+    /// Source of the modes.
+    pub modes: ModeSource,
+    /// clarabel's status of the last solve (`Solved`).
+    pub solver_status: String,
+    /// Interior-point iterations of the last solve.
+    pub solver_iterations: u32,
+    /// clarabel's solve time of the last solve \[s\].
+    pub solve_time_s: f64,
+    /// Programs solved (plant corrections included).
+    pub solves: usize,
+    /// Fuel of the optimum on the fitted models \[g\].
+    pub objective_fuel_g: f64,
+    /// Steps with a fitted fuel model (the rest have P_b fixed).
+    pub fitted_steps: usize,
+    /// The smallest R² of the per-step fits (over steps whose samples vary).
+    pub fit_r2_min: f64,
+    /// The largest fit error \[g/s\].
+    pub fit_max_error_g_per_s: f64,
+    /// The engine map's per-speed quadratic fits ([`engine_fuel_fit`]): the smallest R².
+    pub engine_fit_r2_min: Option<f64>,
+    /// … and their largest error \[g/s\].
+    pub engine_fit_max_error_g_per_s: Option<f64>,
+    /// The largest battery-cone slack at the optimum \[W\].
+    pub cone_slack_max_w: f64,
+    /// Step of that slack.
+    pub cone_slack_step: usize,
+    /// Every slack below [`TIGHT_W`].
+    pub relaxation_tight: bool,
+    /// The modes' DP or OOL plan, when the modes came from a plan.
+    pub mode_plan_strategy: String,
+}
+
+/// The convex strategy.
+pub struct Convex {
+    /// Preset name.
+    pub name: String,
+    /// Parameters.
+    pub params: ConvexParams,
+}
+
+/// Half-width of the trust region around the planned battery power, as a
+/// fraction of the mode's power range.
+const TRUST_REGION: f64 = 0.15;
+
+/// The R² a step's fit should reach before its region stops shrinking.
+const FIT_R2: f64 = 0.99;
+
+/// Samples below which a step's region is not shrunk further.
+const MIN_FIT_SAMPLES: usize = 7;
+
+/// The model of one step.
+#[derive(Debug, Clone)]
+struct StepModel {
+    /// P_b range \[kW\] (equal ends: fixed).
+    lo_kw: f64,
+    hi_kw: f64,
+    /// ṁ_f(P_b \[kW\]) \[g/s\]; `None`: the fixed sample's fuel `fixed_fuel`.
+    fit: Option<ConvexQuadratic>,
+    fixed_fuel: f64,
+    /// The mode's controls and their P_b \[W\].
+    candidates: Vec<(usize, f64)>,
+}
+
+/// The battery as the program sees it.
+#[derive(Debug, Clone, Copy)]
+struct BatteryModel {
+    /// kJ per unit SOC: 3.6·Q·V_oc.
+    kj_per_soc: f64,
+    rho_dis: f64,
+    rho_chg: f64,
+    eta_chg: f64,
+    p_dis_max_kw: f64,
+    p_chg_max_kw: f64,
+    soc_min: f64,
+    soc_max: f64,
+}
+
+/// The solution of one program.
+#[derive(Debug, Clone)]
+struct Solved {
+    /// P_b per step \[kW\] (read by the tests; the controls follow `soc`).
+    #[cfg_attr(not(test), allow(dead_code))]
+    p_b_kw: Vec<f64>,
+    /// SOC after each step.
+    soc: Vec<f64>,
+    objective_fuel_g: f64,
+    status: SolverStatus,
+    iterations: u32,
+    solve_time_s: f64,
+    slack_max_w: f64,
+    slack_step: usize,
+}
+
+/// Per-step models from the mode sequence of `plan`.
+fn step_models(problem: &Problem, plan: &[usize]) -> Vec<StepModel> {
+    let t = &problem.table;
+    let pt = problem.powertrain.as_ref();
+    (0..t.n_steps)
+        .map(|k| {
+            let d = &problem.demands[k];
+            let mode = pt.describe(d, plan[k]);
+            let candidates: Vec<(usize, f64, f64)> = (0..t.n_controls)
+                .filter_map(|u| {
+                    let (fuel, p) = t.get(k, u)?;
+                    let m = pt.describe(d, u);
+                    (m.engine_on == mode.engine_on && m.gear == mode.gear).then_some((u, fuel, p))
+                })
+                .collect();
+            // A trust region around the planned control's battery power: a
+            // quadratic fits the fuel curve there far better than over the
+            // mode's whole range.
+            let planned_p = t.get(k, plan[k]).map_or(0.0, |e| e.1);
+            let (full_lo, full_hi) = candidates
+                .iter()
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), c| {
+                    (a.min(c.2), b.max(c.2))
+                });
+            // Where the curve bends inside the region (full load, a clutch
+            // starting to slip), the region is halved until the quadratic fits
+            // (R² ≥ FIT_R2) or only a few samples are left.
+            let mut reach = TRUST_REGION * (full_hi - full_lo);
+            // (fit, P_b range) of the last region that could be fitted.
+            let mut chosen: Option<(ConvexQuadratic, f64, f64)> = None;
+            if mode.engine_on {
+                loop {
+                    let burning: Vec<&(usize, f64, f64)> = candidates
+                        .iter()
+                        .filter(|c| c.1 > 0.0 && (c.2 - planned_p).abs() <= reach)
+                        .collect();
+                    let (lo, hi) = burning
+                        .iter()
+                        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), c| {
+                            (a.min(c.2), b.max(c.2))
+                        });
+                    if burning.len() < 3 || hi - lo <= 1.0 {
+                        break;
+                    }
+                    let xs: Vec<f64> = burning.iter().map(|c| c.2 / 1000.0).collect();
+                    let ys: Vec<f64> = burning.iter().map(|c| c.1).collect();
+                    let Ok(fit) = convex_quadratic(&xs, &ys) else {
+                        break;
+                    };
+                    chosen = Some((fit, lo, hi));
+                    if fit.r2 >= FIT_R2 || burning.len() <= MIN_FIT_SAMPLES {
+                        break;
+                    }
+                    reach *= 0.5;
+                }
+            }
+            let fit = chosen.map(|c| c.0);
+            let planned = t.get(k, plan[k]).unwrap_or((0.0, 0.0));
+            let (lo_kw, hi_kw) = match chosen {
+                Some((_, lo, hi)) => (lo / 1000.0, hi / 1000.0),
+                None => (planned.1 / 1000.0, planned.1 / 1000.0),
+            };
+            StepModel {
+                lo_kw,
+                hi_kw,
+                fit,
+                fixed_fuel: planned.0,
+                candidates: candidates.iter().map(|c| (c.0, c.2)).collect(),
+            }
+        })
+        .collect()
+}
+
+/// Builds and solves the program: the energy from `soc0` to `soc_final`.
+fn solve_program(
+    models: &[StepModel],
+    dt: &[f64],
+    battery: &BatteryModel,
+    (soc0, soc_final): (f64, f64),
+    max_iterations: u32,
+) -> Result<Solved, StrategyError> {
+    let n = models.len();
+    let nv = 4 * n;
+    let (pb, pp, pm, e) = (
+        |k: usize| 4 * k,
+        |k: usize| 4 * k + 1,
+        |k: usize| 4 * k + 2,
+        |k: usize| 4 * k + 3,
+    );
+    let mut p_diag = Vec::new();
+    let mut q = vec![0.0; nv];
+    let mut constant = 0.0;
+    for (k, m) in models.iter().enumerate() {
+        match &m.fit {
+            Some(f) => {
+                let [a0, a1, a2] = f.coefficients;
+                constant += dt[k] * a0;
+                q[pb(k)] = dt[k] * a1;
+                if a2 > 0.0 {
+                    p_diag.push((pb(k), 2.0 * dt[k] * a2));
+                }
+            }
+            None => constant += dt[k] * m.fixed_fuel,
+        }
+    }
+    let p = CscMatrix::new_from_triplets(
+        nv,
+        nv,
+        p_diag.iter().map(|d| d.0).collect(),
+        p_diag.iter().map(|d| d.0).collect(),
+        p_diag.iter().map(|d| d.1).collect(),
+    );
+    let (mut rows, mut cols, mut vals, mut b) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    let mut row = 0usize;
+    let mut put = |r: usize, c: usize, v: f64| {
+        rows.push(r);
+        cols.push(c);
+        vals.push(v);
+    };
+    let e0 = battery.kj_per_soc * soc0;
+    // Zero cone: dynamics, fixed powers, final energy.
+    for (k, &dt_k) in dt.iter().enumerate().take(n) {
+        put(row, e(k), 1.0);
+        if k > 0 {
+            put(row, e(k - 1), -1.0);
+        }
+        put(row, pp(k), dt_k);
+        put(row, pm(k), -battery.eta_chg * dt_k);
+        b.push(if k == 0 { e0 } else { 0.0 });
+        row += 1;
+    }
+    for (k, m) in models.iter().enumerate() {
+        if m.fit.is_none() {
+            put(row, pb(k), 1.0);
+            b.push(m.lo_kw);
+            row += 1;
+        }
+    }
+    put(row, e(n - 1), 1.0);
+    b.push(battery.kj_per_soc * soc_final);
+    row += 1;
+    let zero_rows = row;
+    // Nonnegative cone: bounds.
+    let mut bound = |row: &mut usize, c: usize, sign: f64, limit: f64, b: &mut Vec<f64>| {
+        put(*row, c, sign);
+        b.push(sign * limit);
+        *row += 1;
+    };
+    let (e_min, e_max) = (
+        battery.kj_per_soc * battery.soc_min,
+        battery.kj_per_soc * battery.soc_max,
+    );
+    for (k, m) in models.iter().enumerate() {
+        if m.fit.is_some() {
+            bound(&mut row, pb(k), 1.0, m.hi_kw, &mut b);
+            bound(&mut row, pb(k), -1.0, m.lo_kw, &mut b);
+        }
+        bound(&mut row, pp(k), -1.0, 0.0, &mut b);
+        bound(&mut row, pm(k), -1.0, 0.0, &mut b);
+        bound(&mut row, pp(k), 1.0, battery.p_dis_max_kw, &mut b);
+        bound(&mut row, pm(k), 1.0, battery.p_chg_max_kw, &mut b);
+        if k + 1 < n {
+            bound(&mut row, e(k), 1.0, e_max, &mut b);
+            bound(&mut row, e(k), -1.0, e_min, &mut b);
+        }
+    }
+    let nonneg_rows = row - zero_rows;
+    // Second-order cones: y = P⁺ − P⁻ − P_b ≥ ρ_d P⁺² + ρ_c P⁻².
+    let (sd, sc) = (2.0 * battery.rho_dis.sqrt(), 2.0 * battery.rho_chg.sqrt());
+    for k in 0..n {
+        for (offset, rhs) in [(0, 1.0), (1, -1.0)] {
+            put(row + offset, pp(k), -1.0);
+            put(row + offset, pm(k), 1.0);
+            put(row + offset, pb(k), 1.0);
+            b.push(rhs);
+        }
+        put(row + 2, pp(k), -sd);
+        b.push(0.0);
+        put(row + 3, pm(k), -sc);
+        b.push(0.0);
+        row += 4;
+    }
+    let a = CscMatrix::new_from_triplets(row, nv, rows, cols, vals);
+    let mut cones = vec![
+        SupportedConeT::ZeroConeT(zero_rows),
+        SupportedConeT::NonnegativeConeT(nonneg_rows),
+    ];
+    cones.extend((0..n).map(|_| SupportedConeT::SecondOrderConeT(4)));
+    let settings = DefaultSettings {
+        verbose: false,
+        max_iter: max_iterations,
+        ..DefaultSettings::default()
+    };
+    let mut solver = DefaultSolver::new(&p, &q, &a, &b, &cones, settings)
+        .map_err(|e| StrategyError::Search(format!("convex program: {e}")))?;
+    solver.solve();
+    let s = &solver.solution;
+    if s.status != SolverStatus::Solved {
+        return Err(StrategyError::Search(format!(
+            "the convex program was not solved: clarabel status {:?} after {} iterations{}",
+            s.status,
+            s.iterations,
+            if matches!(
+                s.status,
+                SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible
+            ) {
+                " (no power split of these modes reaches the final SOC within the window and limits)"
+            } else {
+                ""
+            }
+        )));
+    }
+    let x = &s.x;
+    let (mut slack_max_w, mut slack_step) = (0.0f64, 0);
+    for k in 0..n {
+        let y = x[pp(k)] - x[pm(k)] - x[pb(k)];
+        let loss = battery.rho_dis * x[pp(k)].powi(2) + battery.rho_chg * x[pm(k)].powi(2);
+        let slack = (y - loss) * 1000.0;
+        if slack > slack_max_w {
+            (slack_max_w, slack_step) = (slack, k);
+        }
+    }
+    Ok(Solved {
+        p_b_kw: (0..n).map(|k| x[pb(k)]).collect(),
+        soc: (0..n).map(|k| x[e(k)] / battery.kj_per_soc).collect(),
+        objective_fuel_g: s.obj_val + constant,
+        status: s.status,
+        iterations: s.iterations,
+        solve_time_s: s.solve_time,
+        slack_max_w,
+        slack_step,
+    })
+}
+
+/// The controls that track the optimum's SOC trajectory on the embedded model.
+fn track(problem: &Problem, models: &[StepModel], solved: &Solved, plan: &[usize]) -> Vec<usize> {
+    let mut soc = problem.soc_initial;
+    models
+        .iter()
+        .enumerate()
+        .map(|(k, m)| {
+            let aim = solved.soc[k];
+            let best = m
+                .candidates
+                .iter()
+                .filter_map(|&(u, p)| problem.next_soc(k, soc, p).map(|x| (u, x)))
+                .min_by(|a, b| (a.1 - aim).abs().total_cmp(&(b.1 - aim).abs()));
+            let (u, next) = best.unwrap_or_else(|| {
+                let p = problem.table.get(k, plan[k]).map_or(0.0, |e| e.1);
+                (plan[k], problem.next_soc(k, soc, p).unwrap_or(soc))
+            });
+            soc = next;
+            u
+        })
+        .collect()
+}
+
+/// Plant corrections of the final energy, as DP's.
+const PLANT_CORRECTIONS: usize = 3;
+
+impl Convex {
+    /// The battery at the target SOC.
+    fn battery(problem: &Problem) -> Result<BatteryModel, StrategyError> {
+        let b = problem.require_battery("the convex strategy")?;
+        let pack = &b.pack;
+        let x = problem.soc_target;
+        let v = pack
+            .open_circuit_v(x)
+            .map_err(|e| StrategyError::Search(format!("battery at SOC {x}: {e}")))?;
+        let r = |discharging: bool| {
+            pack.r0_ohm(x, discharging)
+                .map_err(|e| StrategyError::Search(format!("battery at SOC {x}: {e}")))
+        };
+        Ok(BatteryModel {
+            kj_per_soc: 3.6 * pack.capacity_ah() * v,
+            rho_dis: 1000.0 * r(true)? / (v * v),
+            rho_chg: 1000.0 * r(false)? / (v * v),
+            eta_chg: pack.coulombic_efficiency_charge,
+            p_dis_max_kw: v * pack.current_max_discharge_a / 1000.0,
+            p_chg_max_kw: v * pack.current_max_charge_a / 1000.0,
+            soc_min: b.soc_min,
+            soc_max: b.soc_max,
+        })
+    }
+}
+
+impl Strategy for Convex {
+    fn name(&self) -> &str {
+        &self.name
+    }
+
+    fn plan(&self, problem: &Problem, observer: &mut dyn Observer) -> Result<Plan, StrategyError> {
+        problem.require_battery("the convex strategy")?;
+        let (mode_plan, mode_strategy) = match self.params.modes {
+            ModeSource::Dp => {
+                let dp = Dp {
+                    name: "dp".into(),
+                    params: DpParams::new(self.params.dp_soc_points),
+                };
+                (dp.plan(problem, &mut super::Silent)?, "dp")
+            }
+            ModeSource::Ool => (
+                super::preset::load("ool")
+                    .map_err(|e| StrategyError::Search(e.to_string()))?
+                    .plan(problem, &mut super::Silent)?,
+                "ool",
+            ),
+        };
+        observer.on_progress(0.5);
+        let mut plan = self.plan_with_modes(problem, &mode_plan.controls, mode_strategy)?;
+        plan.evaluations += mode_plan.evaluations;
+        observer.on_progress(1.0);
+        Ok(plan)
+    }
+}
+
+impl Convex {
+    /// The convex plan for the engine on/off and gear sequence of
+    /// `mode_controls` (a plan of another strategy, named by `source`).
+    pub fn plan_with_modes(
+        &self,
+        problem: &Problem,
+        mode_controls: &[usize],
+        source: &str,
+    ) -> Result<Plan, StrategyError> {
+        let battery = Self::battery(problem)?;
+        if mode_controls.len() != problem.table.n_steps {
+            return Err(StrategyError::Search(format!(
+                "the mode plan has {} controls for {} steps",
+                mode_controls.len(),
+                problem.table.n_steps
+            )));
+        }
+        let models = step_models(problem, mode_controls);
+        let fitted: Vec<&ConvexQuadratic> = models.iter().filter_map(|m| m.fit.as_ref()).collect();
+        let fit_r2_min = fitted
+            .iter()
+            .filter(|f| f.max_error > 0.0)
+            .map(|f| f.r2)
+            .fold(1.0, f64::min);
+        let fit_max_error = fitted.iter().map(|f| f.max_error).fold(0.0, f64::max);
+        let engine_fit = problem
+            .powertrain
+            .engine()
+            .map(|e| engine_fuel_fit(e, ENGINE_FIT_SPEEDS, ENGINE_FIT_TORQUES))
+            .transpose()
+            .map_err(|e| StrategyError::Search(format!("engine map fit: {e}")))?;
+        let dt = &problem.table.dt_s;
+        let (target, tol) = (problem.soc_target, problem.soc_tolerance);
+        let mut aim = target;
+        let mut solves = 0;
+        loop {
+            let solved = solve_program(
+                &models,
+                dt,
+                &battery,
+                (problem.soc_initial, aim),
+                self.params.max_iterations,
+            )?;
+            solves += 1;
+            let controls = track(problem, &models, &solved, mode_controls);
+            let plant_final = super::ecms::plant_soc_final(problem, &controls)?;
+            if (plant_final - target).abs() <= tol || solves > PLANT_CORRECTIONS {
+                let facts = ConvexFacts {
+                    modes: self.params.modes,
+                    solver_status: format!("{:?}", solved.status),
+                    solver_iterations: solved.iterations,
+                    solve_time_s: solved.solve_time_s,
+                    solves,
+                    objective_fuel_g: solved.objective_fuel_g,
+                    fitted_steps: fitted.len(),
+                    fit_r2_min,
+                    fit_max_error_g_per_s: fit_max_error,
+                    engine_fit_r2_min: engine_fit.as_ref().map(|f| f.r2_min),
+                    engine_fit_max_error_g_per_s: engine_fit.as_ref().map(|f| f.max_error_g_per_s),
+                    cone_slack_max_w: solved.slack_max_w,
+                    cone_slack_step: solved.slack_step,
+                    relaxation_tight: solved.slack_max_w <= TIGHT_W,
+                    mode_plan_strategy: source.into(),
+                };
+                return Ok(Plan {
+                    controls,
+                    equivalence_factor: None,
+                    costate0: None,
+                    iterations: Some(solves),
+                    evaluations: (models.iter().map(|m| m.candidates.len()).sum::<usize>()) as u64,
+                    convex: Some(facts),
+                });
+            }
+            aim += target - plant_final;
+            aim = aim.clamp(battery.soc_min, battery.soc_max);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn battery(rho: f64) -> BatteryModel {
+        BatteryModel {
+            kj_per_soc: 1000.0,
+            rho_dis: rho,
+            rho_chg: rho,
+            eta_chg: 1.0,
+            p_dis_max_kw: 1e3,
+            p_chg_max_kw: 1e3,
+            soc_min: 0.0,
+            soc_max: 1.0,
+        }
+    }
+
+    fn step(lo: f64, hi: f64, a: [f64; 3]) -> StepModel {
+        StepModel {
+            lo_kw: lo,
+            hi_kw: hi,
+            fit: Some(ConvexQuadratic {
+                coefficients: a,
+                r2: 1.0,
+                max_error: 0.0,
+            }),
+            fixed_fuel: 0.0,
+            candidates: Vec::new(),
+        }
+    }
+
+    /// Two identical steps that must spend ΔE = 20 kJ from the battery
+    /// between them, fuel 1 − 0.05·P_b (linear): by symmetry and the loss's
+    /// convexity each step draws P_c = 10 kW, so P_b = P_c − ρ·P_c² =
+    /// 10 − 0.01·100 = 9 kW and the fuel is 2·(1 − 0.45) = 1.1 g; the cone is
+    /// tight.
+    #[test]
+    fn a_two_step_program_has_its_closed_form_solution() {
+        let models = vec![step(-50.0, 50.0, [1.0, -0.05, 0.0]); 2];
+        let solved = solve_program(&models, &[1.0, 1.0], &battery(0.01), (0.5, 0.48), 100).unwrap();
+        assert_eq!(solved.status, SolverStatus::Solved);
+        // The objective is flat in the split (a deviation δ costs 0.001·δ² g),
+        // so each step's power is only as exact as the solver's gap allows;
+        // their sum and the fuel are exact.
+        assert!((solved.p_b_kw.iter().sum::<f64>() - 18.0).abs() < 1e-6);
+        for p in &solved.p_b_kw {
+            assert!((p - 9.0).abs() < 1e-3, "{p}");
+        }
+        assert!(
+            (solved.objective_fuel_g - 1.1).abs() < 1e-6,
+            "{}",
+            solved.objective_fuel_g
+        );
+        assert!((solved.soc[1] - 0.48).abs() < 1e-9);
+        assert!(solved.slack_max_w < 1e-3, "{}", solved.slack_max_w);
+    }
+
+    /// The most power one step can draw is the matched load: P_b = 1/(4ρ) at
+    /// P_c = 1/(2ρ) (maximise P_b with fuel −P_b and energy to spare).
+    #[test]
+    fn the_battery_cone_gives_the_matched_load() {
+        let rho = 0.02;
+        let models = vec![step(-100.0, 100.0, [0.0, -1.0, 0.0])];
+        let solved =
+            solve_program(&models, &[1.0], &battery(rho), (0.5, 0.5 - 0.025), 100).unwrap();
+        // P_c = ΔE/Δt = 25 kW = 1/(2ρ): P_b = 25 − 0.02·625 = 12.5 kW = 1/(4ρ).
+        assert!(
+            (solved.p_b_kw[0] - 12.5).abs() < 1e-5,
+            "{}",
+            solved.p_b_kw[0]
+        );
+        assert!(solved.slack_max_w < 1e-3);
+    }
+
+    /// An unreachable final energy is an error naming clarabel's status: 200 kJ
+    /// into the pack in 2 s needs P_c = −100 kW, hence P_b ≤ −200 kW, but
+    /// |P_b| ≤ 1 kW.
+    #[test]
+    fn an_infeasible_program_names_the_status() {
+        let models = vec![step(-1.0, 1.0, [1.0, -0.05, 0.0]); 2];
+        let e = solve_program(&models, &[1.0, 1.0], &battery(0.01), (0.5, 0.7), 100)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("Infeasible"), "{e}");
+    }
+}

@@ -1,0 +1,131 @@
+//! The convex strategy against DP: with DP's engine on/off and gear
+//! sequence, the SOCP's plan burns within 1 % of DP's fuel, ends
+//! charge-sustaining on the plant, and its battery cone is tight.
+
+mod common;
+
+use common::problem;
+use hevopt::strategy::convex::{Convex, ConvexParams, ModeSource};
+use hevopt::strategy::dp::{Dp, DpParams};
+use hevopt::strategy::{self, Silent, check_charge_sustaining};
+
+const CYCLES: [&str; 7] = [
+    "udds", "hwfet", "us06", "nedc", "wltc3a", "wltc3b", "jn1015",
+];
+
+#[test]
+fn convex_is_within_one_percent_of_dp_on_p2_and_series() {
+    let dp = Dp {
+        name: "dp".into(),
+        params: DpParams::new(1001),
+    };
+    let convex = Convex {
+        name: "convex".into(),
+        params: ConvexParams {
+            modes: ModeSource::Dp,
+            dp_soc_points: 1001,
+            max_iterations: 200,
+        },
+    };
+    for vehicle in ["p2", "series"] {
+        for cycle in CYCLES {
+            let p = problem(vehicle, cycle).unwrap();
+            let best = strategy::run(&p, &dp, &mut Silent).unwrap();
+            let plan = convex
+                .plan_with_modes(&p, &best.plan.controls, "dp")
+                .unwrap_or_else(|e| panic!("{vehicle}/{cycle}: {e}"));
+            let facts = plan.convex.clone().unwrap();
+            let replay = hevopt::sim::replay(
+                &p.vehicle,
+                p.powertrain.as_ref(),
+                &p.demands,
+                &plan.controls,
+                p.soc_initial,
+            )
+            .unwrap();
+            let run = strategy::RunResult {
+                vehicle: vehicle.into(),
+                cycle: cycle.into(),
+                strategy: "convex".into(),
+                replay,
+                plan,
+                runtime_s: 0.0,
+                soc_target: p.soc_target,
+            };
+            assert!(
+                check_charge_sustaining(&run, 0.001).is_ok(),
+                "{vehicle}/{cycle}: {:?}",
+                check_charge_sustaining(&run, 0.001)
+            );
+            let (c, d) = (
+                run.replay.totals.corrected_fuel_g,
+                best.replay.totals.corrected_fuel_g,
+            );
+            assert!(
+                ((c - d) / d).abs() <= 0.01,
+                "{vehicle}/{cycle}: convex {c:.2} g, DP {d:.2} g"
+            );
+            assert_eq!(facts.solver_status, "Solved");
+            assert!(
+                facts.relaxation_tight,
+                "{vehicle}/{cycle}: cone slack {} W at step {}",
+                facts.cone_slack_max_w, facts.cone_slack_step
+            );
+            assert!(facts.fitted_steps > 0, "{vehicle}/{cycle}");
+            // Measured: at most 0.17 g/s (p2 US06, at full load), 0.05 g/s on
+            // the other cycles. (The smallest R² is not bounded: a step whose
+            // samples barely vary has a small R² at a tiny error.)
+            assert!(
+                facts.fit_max_error_g_per_s < 0.25,
+                "{vehicle}/{cycle}: fit error {} g/s",
+                facts.fit_max_error_g_per_s
+            );
+            // The optimum on the fitted models is close to the plant's fuel.
+            assert!(
+                ((facts.objective_fuel_g - run.replay.totals.fuel_g) / d).abs() < 0.01,
+                "{vehicle}/{cycle}: fitted optimum {} g, plant {} g",
+                facts.objective_fuel_g,
+                run.replay.totals.fuel_g
+            );
+        }
+    }
+}
+
+#[test]
+fn convex_runs_from_the_cli_with_its_facts_in_the_json() {
+    let out = assert_cmd::Command::cargo_bin("hevopt")
+        .unwrap()
+        .args([
+            "run",
+            "--vehicle",
+            "p2",
+            "--cycle",
+            "jn1015",
+            "--strategy",
+            "convex",
+            "--json",
+        ])
+        .assert()
+        .success()
+        .get_output()
+        .stdout
+        .clone();
+    let doc: serde_json::Value = serde_json::from_slice(&out).unwrap();
+    assert_eq!(doc["strategy"], "convex");
+    assert_eq!(doc["charge_sustaining"], true);
+    let c = &doc["convex"];
+    for key in [
+        "solver_status",
+        "solver_iterations",
+        "solve_time_s",
+        "objective_fuel_g",
+        "fit_r2_min",
+        "fit_max_error_g_per_s",
+        "engine_fit_r2_min",
+        "engine_fit_max_error_g_per_s",
+        "cone_slack_max_w",
+        "relaxation_tight",
+    ] {
+        assert!(!c[key].is_null(), "{key} missing: {c}");
+    }
+}
