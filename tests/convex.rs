@@ -129,3 +129,30 @@ fn convex_runs_from_the_cli_with_its_facts_in_the_json() {
         assert!(!c[key].is_null(), "{key} missing: {c}");
     }
 }
+
+/// With the OOL rule's modes the program still solves and ends
+/// charge-sustaining, at no less fuel than DP (whose modes are optimal).
+#[test]
+fn convex_with_the_ool_rules_modes() {
+    let p = problem("p2", "udds").unwrap();
+    let convex = Convex {
+        name: "convex_ool".into(),
+        params: ConvexParams {
+            modes: ModeSource::Ool,
+            dp_soc_points: 1001,
+            max_iterations: 200,
+        },
+    };
+    let run = strategy::run(&p, &convex, &mut Silent).unwrap();
+    assert!(check_charge_sustaining(&run, 0.001).is_ok());
+    let facts = run.plan.convex.as_ref().unwrap();
+    assert_eq!(facts.mode_plan_strategy, "ool");
+    assert!(facts.relaxation_tight);
+    let dp = strategy::run(
+        &p,
+        strategy::preset::load("dp").unwrap().as_ref(),
+        &mut Silent,
+    )
+    .unwrap();
+    assert!(run.replay.totals.corrected_fuel_g >= dp.replay.totals.corrected_fuel_g);
+}
