@@ -136,6 +136,10 @@ fn bad_strategy_presets_are_rejected_clearly() {
             "name = \"x\"\nkind = \"dp\"\n[dp]\nsoc_points = 101\nterminal_cost = \"cheap\"\n",
             "terminal_cost",
         ),
+        (
+            "name = \"x\"\nkind = \"dp\"\n[dp]\nsoc_points = 101\nengine_start_g = -1.0\n",
+            "engine_start_g",
+        ),
         ("name = \"x\"\nkind = \"pmp\"\n", "[pmp]"),
     ];
     for (text, expect) in cases {

@@ -82,6 +82,14 @@ pub struct DpInput {
     pub soc_final_max: f64,
     /// Terminal cost on the final SOC inside the final window (zero by default).
     pub terminal: TerminalCost,
+    /// Engine running under control u at step k, \[k·U + u\] (empty: no engine
+    /// state).
+    pub engine_on: Vec<bool>,
+    /// Equivalent fuel charged per engine start \[g\]; above zero (with
+    /// `engine_on`) the DP has the engine state as a second state.
+    pub engine_start_g: f64,
+    /// The engine runs before the first step.
+    pub engine_on_initial: bool,
 }
 
 /// A terminal cost on the final SOC x_N, in equivalent fuel \[g\]:
@@ -167,7 +175,29 @@ impl DpInput {
             soc_final_min: (problem.soc_target - problem.soc_tolerance).max(b.soc_min),
             soc_final_max: (problem.soc_target + problem.soc_tolerance).min(b.soc_max),
             terminal: TerminalCost::NONE,
+            engine_on: (0..t.n_steps)
+                .flat_map(|k| {
+                    let d = &problem.demands[k];
+                    (0..t.n_controls).map(move |u| problem.powertrain.describe(d, u).engine_on)
+                })
+                .collect(),
+            engine_start_g: 0.0,
+            engine_on_initial: false,
         })
+    }
+
+    /// The DP has the engine state (a start penalty and the engine flags).
+    pub fn has_engine_state(&self) -> bool {
+        self.engine_start_g > 0.0 && !self.engine_on.is_empty()
+    }
+
+    /// Control u at step k runs the engine.
+    #[inline]
+    fn engine_runs(&self, k: usize, u: usize) -> bool {
+        self.engine_on
+            .get(k * self.n_controls + u)
+            .copied()
+            .unwrap_or(false)
     }
 
     /// Number of steps.
@@ -214,6 +244,19 @@ impl DpInput {
             && self.coulombic_efficiency_charge <= 1.0)
         {
             return Err("capacity must be positive and η_c in (0, 1]".into());
+        }
+        if !self.engine_on.is_empty() && self.engine_on.len() != n * self.n_controls {
+            return Err(format!(
+                "engine_on must have {n} × {} entries, found {}",
+                self.n_controls,
+                self.engine_on.len()
+            ));
+        }
+        if !(self.engine_start_g.is_finite() && self.engine_start_g >= 0.0) {
+            return Err(format!(
+                "engine_start_g must be finite and ≥ 0, found {}",
+                self.engine_start_g
+            ));
         }
         let t = &self.terminal;
         if !(t.soc_reference.is_finite()
@@ -367,6 +410,8 @@ pub struct DpSolution {
     pub soc_points: usize,
     /// State–control transitions evaluated.
     pub transitions: u64,
+    /// Engine starts of the forward pass (from the initial engine state).
+    pub engine_starts: usize,
     /// The cost-to-go of every step (for export and inspection).
     #[serde(skip)]
     pub cost_to_go: CostToGo,
@@ -377,6 +422,8 @@ pub struct DpSolution {
 #[derive(Debug, Clone, PartialEq)]
 pub struct CostToGo {
     stages: Vec<Stage>,
+    /// With the engine state: J with the engine running (else empty).
+    stages_on: Vec<Stage>,
 }
 
 impl CostToGo {
@@ -386,9 +433,23 @@ impl CostToGo {
     }
 
     /// J_k(x) \[g\], the fuel from step k on at SOC x (∞ where the final
-    /// window cannot be reached).
+    /// window cannot be reached); with the engine state, the engine off.
     pub fn at(&self, k: usize, x: f64) -> f64 {
         lookup(&self.stages[k], x)
+    }
+
+    /// The DP has the engine state.
+    pub fn has_engine_state(&self) -> bool {
+        !self.stages_on.is_empty()
+    }
+
+    /// J_k(x) with the engine `running` before step k (the same as [`Self::at`]
+    /// without the engine state).
+    pub fn at_engine(&self, k: usize, x: f64, running: bool) -> f64 {
+        match self.stages_on.get(k) {
+            Some(stage) if running => lookup(stage, x),
+            _ => lookup(&self.stages[k], x),
+        }
     }
 
     /// The SOCs from which the final window can be reached at step k (empty
@@ -400,7 +461,13 @@ impl CostToGo {
     /// The optimal control at step k from SOC x (the forward pass's
     /// minimisation against J_{k+1}), `None` where none reaches the final window.
     pub fn policy(&self, input: &DpInput, k: usize, x: f64) -> Option<usize> {
-        best_move(input, k, x, self.stages.get(k + 1)).map(|m| m.1)
+        self.policy_engine(input, k, x, false)
+    }
+
+    /// [`Self::policy`] with the engine `running` before step k.
+    pub fn policy_engine(&self, input: &DpInput, k: usize, x: f64, running: bool) -> Option<usize> {
+        let next = Next::at(&self.stages, &self.stages_on, k + 1, running);
+        best_move(input, k, x, next).map(|m| m.1)
     }
 }
 
@@ -474,9 +541,29 @@ fn interpolate(stage: &Stage, x: f64) -> f64 {
     }
 }
 
-/// Best move from x at step k against the next stage: (cost, control, x').
+/// What a move from step k lands in: the final window after the last step
+/// (`stages: None`), else step k+1's cost-to-go for the engine off and on
+/// (the same stage twice without an engine state); and whether the engine
+/// runs before the move (an engine-on control then costs no start).
+#[derive(Clone, Copy)]
+struct Next<'a> {
+    stages: Option<(&'a Stage, &'a Stage)>,
+    running: bool,
+}
+
+impl<'a> Next<'a> {
+    /// Step k+1 of `off` / `on` (`on` empty: one state), engine `running`.
+    fn at(off: &'a [Stage], on: &'a [Stage], k1: usize, running: bool) -> Self {
+        Self {
+            stages: off.get(k1).map(|s| (s, on.get(k1).unwrap_or(s))),
+            running,
+        }
+    }
+}
+
+/// Best move from x at step k: (cost, control, x').
 #[inline]
-fn best_move(input: &DpInput, k: usize, x: f64, next: Option<&Stage>) -> Option<(f64, usize, f64)> {
+fn best_move(input: &DpInput, k: usize, x: f64, next: Next) -> Option<(f64, usize, f64)> {
     best_move_with(input, k, x, &input.battery_at(x), next)
 }
 
@@ -487,7 +574,7 @@ fn best_move_with(
     k: usize,
     x: f64,
     battery: &[f64; 3],
-    next: Option<&Stage>,
+    next: Next,
 ) -> Option<(f64, usize, f64)> {
     let mut best: Option<(f64, usize, f64)> = None;
     for (cost, u, x1) in moves(input, k, x, battery, next) {
@@ -506,7 +593,7 @@ fn moves<'a>(
     k: usize,
     x: f64,
     battery: &'a [f64; 3],
-    next: Option<&'a Stage>,
+    next: Next<'a>,
 ) -> impl Iterator<Item = (f64, usize, f64)> + 'a {
     (0..input.n_controls).filter_map(move |u| {
         let (fuel, p) = input.entry(k, u)?;
@@ -515,7 +602,8 @@ fn moves<'a>(
         if x1 < input.soc_min - EPS || x1 > input.soc_max + EPS {
             return None;
         }
-        let future = match next {
+        let runs = input.engine_runs(k, u);
+        let future = match next.stages {
             None => {
                 let in_final = x1 >= input.soc_final_min - EPS && x1 <= input.soc_final_max + EPS;
                 if in_final {
@@ -524,9 +612,15 @@ fn moves<'a>(
                     return None;
                 }
             }
-            Some(stage) => lookup(stage, x1),
+            Some((off, on)) => lookup(if runs { on } else { off }, x1),
         };
-        let cost = fuel * input.dt_s[k] + future;
+        let start = if runs && !next.running {
+            input.engine_start_g
+        } else {
+            0.0
+        };
+        // (stage cost + future) + start: the stage kernel's order.
+        let cost = fuel * input.dt_s[k] + future + start;
         cost.is_finite().then_some((cost, u, x1))
     })
 }
@@ -717,11 +811,20 @@ fn solve_with(
     let window = StageGrid::new(input, m, 0, 0);
     let window_columns = window.columns(input);
     let mut refined: Option<(StageGrid, GridColumns)> = None;
+    let two = input.has_engine_state();
+    // J_k(x) with the engine off (or the only state), and with it on.
     let mut stages: Vec<Stage> = Vec::with_capacity(n);
+    let mut stages_on: Vec<Stage> = Vec::with_capacity(if two { n } else { 0 });
     let mut transitions = 0u64;
     for k in (0..n).rev() {
-        let next = stages.last();
-        let reach = match next {
+        let next_off = stages.last();
+        let next_on = if two { stages_on.last() } else { next_off };
+        let next_pair = next_off.zip(next_on);
+        let next = |running: bool| Next {
+            stages: next_pair,
+            running,
+        };
+        let reach = match next_off {
             None => (
                 input.soc_final_min.max(input.soc_min),
                 input.soc_final_max.min(input.soc_max),
@@ -737,44 +840,92 @@ fn solve_with(
             }
             &refined.as_ref().expect("just set").1
         };
-        let mut values = vec![f64::INFINITY; m];
-        match next.filter(|_| !plain) {
-            // The last step checks the final window itself.
-            None => values
+        let plain_values = |running: bool| {
+            let mut values = vec![f64::INFINITY; m];
+            values
                 .par_iter_mut()
                 .zip(&cols.x)
                 .enumerate()
                 .for_each(|(i, (v, &x))| {
                     let battery = [cols.v[i], cols.r_dis[i], cols.r_chg[i]];
-                    *v = best_move_with(input, k, x, &battery, next).map_or(f64::INFINITY, |b| b.0);
-                }),
-            Some(next_stage) => {
-                let controls: Vec<(f64, f64)> = (0..input.n_controls)
-                    .filter_map(|u| input.entry(k, u))
-                    .map(|(f, p)| (f * input.dt_s[k], p))
-                    .collect();
-                values
-                    .par_chunks_mut(KERNEL_CHUNK)
-                    .enumerate()
-                    .for_each(|(c, out)| {
-                        stage_kernel(input, k, &controls, cols, c * KERNEL_CHUNK, next_stage, out)
-                    });
+                    *v = best_move_with(input, k, x, &battery, next(running))
+                        .map_or(f64::INFINITY, |b| b.0);
+                });
+            values
+        };
+        let kernel_values = |runs: Option<bool>, stage: &Stage| {
+            // The controls with that engine state (all of them: `None`).
+            let controls: Vec<(f64, f64)> = (0..input.n_controls)
+                .filter(|&u| runs.is_none_or(|r| input.engine_runs(k, u) == r))
+                .filter_map(|u| input.entry(k, u))
+                .map(|(f, p)| (f * input.dt_s[k], p))
+                .collect();
+            let mut values = vec![f64::INFINITY; m];
+            values
+                .par_chunks_mut(KERNEL_CHUNK)
+                .enumerate()
+                .for_each(|(c, out)| {
+                    stage_kernel(input, k, &controls, cols, c * KERNEL_CHUNK, stage, out)
+                });
+            values
+        };
+        // The last step checks the final window itself.
+        let (values_off, values_on) = match next_pair.filter(|_| !plain) {
+            None if two => (plain_values(false), plain_values(true)),
+            None => (plain_values(false), Vec::new()),
+            Some((off, _)) if !two => (kernel_values(None, off), Vec::new()),
+            Some((off, on)) => {
+                // A: engine-off controls into the off stage; B: engine-on
+                // controls into the on stage. From an off engine B pays the
+                // start: J_off = min(A, B + start), J_on = min(A, B).
+                let a = kernel_values(Some(false), off);
+                let b = kernel_values(Some(true), on);
+                let start = input.engine_start_g;
+                let j_off = a.iter().zip(&b).map(|(&a, &b)| a.min(b + start)).collect();
+                let j_on = a.iter().zip(&b).map(|(&a, &b)| a.min(b)).collect();
+                (j_off, j_on)
             }
-        }
+        };
         transitions += (m * input.n_controls) as u64;
-        let (lo, hi, j_lo, j_hi) = boundaries(input, k, &cols.x, &values, next);
-        let stage = Stage::new(&cols.x, values, lo, hi, j_lo, j_hi);
-        stages.push(stage);
+        let (lo, hi) = interval(input, k, &cols.x, &values_off, next(true));
+        let cost = |x: f64, running: bool| {
+            best_move(input, k, x, next(running)).map_or(f64::INFINITY, |b| b.0)
+        };
+        let ends = |running: bool| {
+            if lo <= hi {
+                (cost(lo, running), cost(hi, running))
+            } else {
+                (f64::INFINITY, f64::INFINITY)
+            }
+        };
+        let (ends_off, ends_on) = (ends(false), two.then(|| ends(true)));
+        let stage_off = Stage::new(&cols.x, values_off, lo, hi, ends_off.0, ends_off.1);
+        let stage_on = ends_on.map(|(a, b)| Stage::new(&cols.x, values_on, lo, hi, a, b));
+        stages.push(stage_off);
+        stages_on.extend(stage_on);
         observer.on_progress((n - k) as f64 / n as f64 * 0.95);
     }
     stages.reverse();
-    let j0 = lookup(&stages[0], input.soc_initial);
-    let (controls, soc) = forward_pass(input, &stages)?;
+    stages_on.reverse();
+    let initial = if two && input.engine_on_initial {
+        &stages_on[0]
+    } else {
+        &stages[0]
+    };
+    let j0 = lookup(initial, input.soc_initial);
+    let (controls, soc) = forward_pass(input, &stages, &stages_on)?;
     let fuel = controls
         .iter()
         .enumerate()
         .map(|(k, &u)| input.entry(k, u).map_or(0.0, |e| e.0) * input.dt_s[k])
         .sum();
+    let mut running = input.engine_on_initial;
+    let mut engine_starts = 0;
+    for (k, &u) in controls.iter().enumerate() {
+        let runs = input.engine_runs(k, u);
+        engine_starts += usize::from(runs && !running);
+        running = runs;
+    }
     observer.on_progress(1.0);
     Ok(DpSolution {
         controls,
@@ -783,7 +934,8 @@ fn solve_with(
         cost_to_go_initial_g: j0,
         soc_points: m,
         transitions,
-        cost_to_go: CostToGo { stages },
+        engine_starts,
+        cost_to_go: CostToGo { stages, stages_on },
     })
 }
 
@@ -798,7 +950,11 @@ const BACKTRACKS_PER_STEP: usize = 64;
 /// of that move and takes the next best one (depth first, deterministic,
 /// [`BACKTRACKS_PER_STEP`]·N at most); with windows wider than a cell it
 /// never does. Returns the controls and the SOC after each step.
-fn forward_pass(input: &DpInput, stages: &[Stage]) -> Result<(Vec<usize>, Vec<f64>), DpError> {
+fn forward_pass(
+    input: &DpInput,
+    stages: &[Stage],
+    stages_on: &[Stage],
+) -> Result<(Vec<usize>, Vec<f64>), DpError> {
     let n = input.n_steps();
     let mut xs = Vec::with_capacity(n + 1);
     xs.push(input.soc_initial);
@@ -808,7 +964,11 @@ fn forward_pass(input: &DpInput, stages: &[Stage]) -> Result<(Vec<usize>, Vec<f6
     let mut k = 0;
     while k < n {
         let x = xs[k];
-        let next = stages.get(k + 1);
+        let running = match k {
+            0 => input.engine_on_initial,
+            _ => input.engine_runs(k - 1, controls[k - 1]),
+        };
+        let next = Next::at(stages, stages_on, k + 1, running);
         let battery = input.battery_at(x);
         let best = moves(input, k, x, &battery, next)
             .filter(|m| !dead_ends[k].contains(&m.1))
@@ -948,17 +1108,10 @@ impl StageGrid {
     }
 }
 
-/// The feasible interval of step k and the exact costs at its ends: from the
-/// lowest (highest) feasible grid point, bisection outward on x for the
-/// largest interval of SOCs that have a feasible move.
-fn boundaries(
-    input: &DpInput,
-    k: usize,
-    grid: &[f64],
-    values: &[f64],
-    next: Option<&Stage>,
-) -> (f64, f64, f64, f64) {
-    let cost_at = |x: f64| best_move(input, k, x, next).map(|b| b.0);
+/// The feasible interval of step k: from the lowest (highest) feasible grid
+/// point, bisection outward on x for the largest interval of SOCs that have
+/// a feasible move (the same for both engine states: a start only costs).
+fn interval(input: &DpInput, k: usize, grid: &[f64], values: &[f64], next: Next) -> (f64, f64) {
     // Feasibility stops at the first feasible move: the same answer as
     // `cost_at(x).is_some()`, cheaper inside the bisections.
     let feasible = |x: f64| {
@@ -1003,13 +1156,12 @@ fn boundaries(
                     .map(|x| (w[0], w[1], x))
             });
             match found {
-                None => return (1.0, 0.0, f64::INFINITY, f64::INFINITY),
+                None => return (1.0, 0.0),
                 Some((a, b, x)) => (edge(x, a), edge(x, b)),
             }
         }
     };
-    let cost = |x: f64| cost_at(x).unwrap_or(f64::INFINITY);
-    (lo, hi, cost(lo), cost(hi))
+    (lo, hi)
 }
 
 /// Parameters of the DP strategy.
@@ -1024,6 +1176,10 @@ pub struct DpParams {
     /// g per unit SOC, for `terminal_cost = "fixed"`.
     #[serde(default)]
     pub terminal_cost_g_per_soc: Option<f64>,
+    /// Equivalent fuel per engine start \[g\]; above zero the engine state
+    /// becomes a second DP state, so the penalty is charged exactly.
+    #[serde(default)]
+    pub engine_start_g: f64,
 }
 
 /// How the DP values the final SOC inside the hard final window.
@@ -1049,6 +1205,7 @@ impl DpParams {
             soc_points,
             terminal_cost: TerminalSetting::Marginal,
             terminal_cost_g_per_soc: None,
+            engine_start_g: 0.0,
         }
     }
 
@@ -1058,6 +1215,12 @@ impl DpParams {
             return Err(format!(
                 "soc_points must be in 3–100001, found {}",
                 self.soc_points
+            ));
+        }
+        if !(self.engine_start_g.is_finite() && (0.0..=100.0).contains(&self.engine_start_g)) {
+            return Err(format!(
+                "engine_start_g must be in 0–100 g, found {}",
+                self.engine_start_g
             ));
         }
         match (self.terminal_cost, self.terminal_cost_g_per_soc) {
@@ -1123,6 +1286,7 @@ impl Strategy for Dp {
     /// ∂J₀/∂x, the DP's counterpart of PMP's λ(0).
     fn plan(&self, problem: &Problem, observer: &mut dyn Observer) -> Result<Plan, StrategyError> {
         let mut input = DpInput::from_problem(problem)?;
+        input.engine_start_g = self.params.engine_start_g;
         let (lo_limit, hi_limit) = (input.soc_min, input.soc_max);
         let (target, tol) = (problem.soc_target, problem.soc_tolerance);
         let price = match self.params.terminal_cost {
@@ -1211,7 +1375,23 @@ mod tests {
             soc_final_min: final_window.0,
             soc_final_max: final_window.1,
             terminal: TerminalCost::NONE,
+            // Discharging runs on the battery alone; holding and charging run the engine.
+            engine_on: (0..n).flat_map(|_| [false, true, true]).collect(),
+            engine_start_g: 0.0,
+            engine_on_initial: false,
         }
+    }
+
+    /// Engine starts of the plan coded by `code` (base 3, step 0 first).
+    fn starts(input: &DpInput, mut code: usize) -> usize {
+        let (mut running, mut starts) = (input.engine_on_initial, 0);
+        for k in 0..input.n_steps() {
+            let runs = input.engine_runs(k, code % 3);
+            starts += usize::from(runs && !running);
+            running = runs;
+            code /= 3;
+        }
+        starts
     }
 
     fn brute_force(input: &DpInput) -> Option<f64> {
@@ -1231,7 +1411,8 @@ mod tests {
                 }
                 cost += f * input.dt_s[k];
             }
-            let cost = cost + input.terminal.at(x);
+            let cost =
+                cost + input.terminal.at(x) + input.engine_start_g * starts(input, code) as f64;
             if ok
                 && x >= input.soc_final_min - 1e-12
                 && x <= input.soc_final_max + 1e-12
@@ -1301,6 +1482,63 @@ mod tests {
             );
             assert!((sol.cost_to_go_initial_g - exact).abs() < 1e-9);
         }
+    }
+
+    /// With the engine state and a start penalty the DP equals enumeration
+    /// that charges every start (from an engine off or running at the start),
+    /// and its plan's starts are the ones J₀ paid for.
+    #[test]
+    fn dp_with_engine_starts_equals_exhaustive_enumeration() {
+        let mut silent = super::super::Silent;
+        for (window, penalty, initially_on) in [
+            ((0.45, 0.75), 0.7, false),
+            ((0.45, 0.75), 0.7, true),
+            ((0.2, 0.35), 2.5, false),
+            ((0.5 - 1e-9, 0.5 + 1e-9), 0.4, false),
+        ] {
+            let mut input = tiny(window);
+            input.engine_start_g = penalty;
+            input.engine_on_initial = initially_on;
+            assert!(input.has_engine_state());
+            let exact = brute_force(&input).unwrap();
+            let sol = solve(&input, 61, &mut silent).unwrap();
+            let total = sol.fuel_g + penalty * sol.engine_starts as f64;
+            assert!(
+                (total - exact).abs() < 1e-9,
+                "{window:?} {penalty}: DP {total} vs {exact}"
+            );
+            assert!((sol.cost_to_go_initial_g - exact).abs() < 1e-9);
+            // The kernel path equals the plain recursion here too.
+            let plain = solve_with(&input, 61, &mut silent, true).unwrap();
+            assert_eq!(plain, sol);
+        }
+    }
+
+    /// A start penalty on a real problem: fewer starts, the same final window,
+    /// bit-identical for 1 and 2 threads.
+    #[test]
+    fn an_engine_start_penalty_reduces_the_starts_on_a_real_problem() {
+        let mut silent = super::super::Silent;
+        let mut input = p2_jn1015();
+        let free = solve(&input, 201, &mut silent).unwrap();
+        input.engine_start_g = 1.0;
+        let run = |threads: usize| {
+            crate::threads::Threads::from_count(threads)
+                .install(|| solve(&input, 201, &mut super::super::Silent).unwrap())
+        };
+        let penalised = run(1);
+        assert_eq!(penalised, run(2));
+        assert!(
+            penalised.engine_starts < free.engine_starts,
+            "{} starts with the penalty, {} without",
+            penalised.engine_starts,
+            free.engine_starts
+        );
+        let last = *penalised.soc.last().unwrap();
+        assert!(last >= input.soc_final_min - 1e-12 && last <= input.soc_final_max + 1e-12);
+        assert!(penalised.fuel_g >= free.fuel_g - 1e-9);
+        let plain = solve_with(&input, 61, &mut silent, true).unwrap();
+        assert_eq!(plain, solve(&input, 61, &mut silent).unwrap());
     }
 
     /// A final window far narrower than a cell on a real problem (±10⁻⁵ around

@@ -87,6 +87,16 @@ pub fn write(input: &DpInput, path: &Path) -> Result<(), NpzError> {
         .map_err(|e| fail(format!("fuel_g_per_s: {e}")))?;
     npz.add_array("battery_power_w", &power)
         .map_err(|e| fail(format!("battery_power_w: {e}")))?;
+    if !input.engine_on.is_empty() {
+        let flags: Vec<f64> = input
+            .engine_on
+            .iter()
+            .map(|&b| f64::from(u8::from(b)))
+            .collect();
+        let flags = table(&flags).map_err(|e| fail(e.to_string()))?;
+        npz.add_array("engine_on", &flags)
+            .map_err(|e| fail(format!("engine_on: {e}")))?;
+    }
     let all = SCALARS.iter().zip(scalars(input));
     for (name, value) in all.chain(OPTIONAL_SCALARS.iter().zip(optional_scalars(input))) {
         npz.add_array(*name, &Array0::from_elem((), value))
@@ -101,7 +111,9 @@ pub fn write(input: &DpInput, path: &Path) -> Result<(), NpzError> {
 /// `cost_to_go_g[N, M]` (J_k(x) in g, +inf where the final window cannot be
 /// reached), `policy[N, M]` (i64, the optimal control index, −1 where none),
 /// `interval_min[N]`, `interval_max[N]` (the SOCs from which the final window
-/// can be reached, exact ends). Rows are steps k = 0..N−1.
+/// can be reached, exact ends). Rows are steps k = 0..N−1. With the engine
+/// state, `cost_to_go_g` and `policy` are for the engine off before step k, and
+/// `cost_to_go_engine_on_g`, `policy_engine_on` for it running.
 pub fn write_cost_to_go(
     input: &DpInput,
     solution: &super::dp::DpSolution,
@@ -128,6 +140,20 @@ pub fn write_cost_to_go(
                 .map_or(-1, |u| i64::try_from(u).unwrap_or(-1));
         }
     }
+    // With the engine state, the same with the engine running before step k.
+    let two = ctg.has_engine_state();
+    let mut cost_on = Array2::<f64>::zeros((if two { n } else { 0 }, m));
+    let mut policy_on = Array2::<i64>::zeros((if two { n } else { 0 }, m));
+    if two {
+        for k in 0..n {
+            for (i, &x) in grid.iter().enumerate() {
+                cost_on[[k, i]] = ctg.at_engine(k, x, true);
+                policy_on[[k, i]] = ctg
+                    .policy_engine(input, k, x, true)
+                    .map_or(-1, |u| i64::try_from(u).unwrap_or(-1));
+            }
+        }
+    }
     let (lo, hi): (Vec<f64>, Vec<f64>) = (0..n).map(|k| ctg.interval(k)).unzip();
     let file = File::create(path).map_err(|e| fail(format!("cannot create: {e}")))?;
     let mut npz = NpzWriter::new(file);
@@ -137,6 +163,12 @@ pub fn write_cost_to_go(
         .map_err(|e| fail(format!("cost_to_go_g: {e}")))?;
     npz.add_array("policy", &policy)
         .map_err(|e| fail(format!("policy: {e}")))?;
+    if two {
+        npz.add_array("cost_to_go_engine_on_g", &cost_on)
+            .map_err(|e| fail(format!("cost_to_go_engine_on_g: {e}")))?;
+        npz.add_array("policy_engine_on", &policy_on)
+            .map_err(|e| fail(format!("policy_engine_on: {e}")))?;
+    }
     npz.add_array("interval_min", &Array1::from(lo))
         .map_err(|e| fail(format!("interval_min: {e}")))?;
     npz.add_array("interval_max", &Array1::from(hi))
@@ -200,7 +232,7 @@ pub fn read(path: &Path) -> Result<DpInput, NpzError> {
     let names = npz
         .names()
         .map_err(|e| fail(format!("not an .npz file: {e}")))?;
-    let mut terminal = [0.0; 3];
+    let mut terminal = [0.0; 5];
     for (name, slot) in OPTIONAL_SCALARS.iter().zip(terminal.iter_mut()) {
         if names
             .iter()
@@ -212,7 +244,31 @@ pub fn read(path: &Path) -> Result<DpInput, NpzError> {
             *slot = a.into_scalar();
         }
     }
-    let [soc_reference, deficit_g_per_soc, surplus_g_per_soc] = terminal;
+    let [
+        soc_reference,
+        deficit_g_per_soc,
+        surplus_g_per_soc,
+        engine_start_g,
+        engine_on_initial,
+    ] = terminal;
+    let engine_on: Vec<bool> = if names
+        .iter()
+        .any(|n| n == "engine_on" || n == "engine_on.npy")
+    {
+        let a: Array2<f64> = npz
+            .by_name("engine_on")
+            .map_err(|e| fail(format!("array `engine_on` (f64, [N, U], 0 or 1): {e}")))?;
+        if a.dim() != fuel.dim() {
+            return Err(fail(format!(
+                "engine_on is {:?}: it must be [N, U] like fuel_g_per_s {:?}",
+                a.dim(),
+                fuel.dim()
+            )));
+        }
+        a.as_standard_layout().iter().map(|&v| v != 0.0).collect()
+    } else {
+        Vec::new()
+    };
     let n_controls = fuel.ncols();
     let row_major = |a: Array2<f64>| a.as_standard_layout().iter().copied().collect::<Vec<f64>>();
     let input = DpInput {
@@ -238,6 +294,9 @@ pub fn read(path: &Path) -> Result<DpInput, NpzError> {
             deficit_g_per_soc,
             surplus_g_per_soc,
         },
+        engine_on,
+        engine_start_g,
+        engine_on_initial: engine_on_initial != 0.0,
     };
     input.validate().map_err(fail)?;
     Ok(input)
