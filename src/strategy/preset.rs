@@ -111,6 +111,16 @@ pub fn load(name_or_path: &str) -> Result<Box<dyn Strategy>, PresetError> {
     })
 }
 
+/// The kind's parameter section, which must be present.
+fn section<P>(params: Option<P>, name: &str, source: &Source) -> Result<P, PresetError> {
+    params.ok_or_else(|| PresetError::Invalid {
+        source_name: source.clone(),
+        line: None,
+        key: Some(name.to_string()),
+        message: format!("missing: a `{name}` strategy needs a [{name}] section"),
+    })
+}
+
 /// Parses and validates a preset.
 pub fn parse(source: Source, text: &str) -> Result<Box<dyn Strategy>, PresetError> {
     let f: PresetFile = toml::from_str(text).map_err(|e| {
@@ -133,18 +143,6 @@ pub fn parse(source: Source, text: &str) -> Result<Box<dyn Strategy>, PresetErro
         key: Some(section.to_string()),
         message,
     };
-    let need = |present: bool, section: &str| {
-        if present {
-            Ok(())
-        } else {
-            Err(PresetError::Invalid {
-                source_name: source.clone(),
-                line: None,
-                key: Some(section.to_string()),
-                message: format!("missing: a `{section}` strategy needs a [{section}] section"),
-            })
-        }
-    };
     let sections = [
         f.ool.is_some(),
         f.ecms.is_some(),
@@ -161,60 +159,37 @@ pub fn parse(source: Source, text: &str) -> Result<Box<dyn Strategy>, PresetErro
             message: "give only the parameter section of the chosen kind".into(),
         });
     }
+    let name = f.name;
     Ok(match f.kind {
         Kind::Ool => {
-            need(f.ool.is_some(), "ool")?;
-            let params = f.ool.expect("checked");
+            let params: OolParams = section(f.ool, "ool", &source)?;
             params.validate().map_err(|m| invalid("ool", m))?;
-            Box::new(OolRule {
-                name: f.name,
-                params,
-            })
+            Box::new(OolRule { name, params })
         }
         Kind::Ecms => {
-            need(f.ecms.is_some(), "ecms")?;
-            let params = f.ecms.expect("checked");
+            let params: EcmsParams = section(f.ecms, "ecms", &source)?;
             params.validate().map_err(|m| invalid("ecms", m))?;
-            Box::new(Ecms {
-                name: f.name,
-                params,
-            })
+            Box::new(Ecms { name, params })
         }
         Kind::Aecms => {
-            need(f.aecms.is_some(), "aecms")?;
-            let params = f.aecms.expect("checked");
+            let params: AdaptiveParams = section(f.aecms, "aecms", &source)?;
             params.validate().map_err(|m| invalid("aecms", m))?;
-            Box::new(AdaptiveEcms {
-                name: f.name,
-                params,
-            })
+            Box::new(AdaptiveEcms { name, params })
         }
         Kind::Pmp => {
-            need(f.pmp.is_some(), "pmp")?;
-            let params = f.pmp.expect("checked");
+            let params: PmpParams = section(f.pmp, "pmp", &source)?;
             params.validate().map_err(|m| invalid("pmp", m))?;
-            Box::new(Pmp {
-                name: f.name,
-                params,
-            })
+            Box::new(Pmp { name, params })
         }
         Kind::Dp => {
-            need(f.dp.is_some(), "dp")?;
-            let params = f.dp.expect("checked");
+            let params: DpParams = section(f.dp, "dp", &source)?;
             params.validate().map_err(|m| invalid("dp", m))?;
-            Box::new(Dp {
-                name: f.name,
-                params,
-            })
+            Box::new(Dp { name, params })
         }
         Kind::Convex => {
-            need(f.convex.is_some(), "convex")?;
-            let params = f.convex.expect("checked");
+            let params: ConvexParams = section(f.convex, "convex", &source)?;
             params.validate().map_err(|m| invalid("convex", m))?;
-            Box::new(Convex {
-                name: f.name,
-                params,
-            })
+            Box::new(Convex { name, params })
         }
     })
 }
