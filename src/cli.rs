@@ -197,6 +197,72 @@ pub fn simulate(
 }
 
 /// `hevopt accel`.
+/// `hevopt size`: the battery size of least fuel-plus-battery cost (convex
+/// program with DP's modes at the preset's size).
+pub fn size(
+    vehicle: &str,
+    cycle: &str,
+    costs: strategy::convex::SizingCosts,
+    json: bool,
+) -> Output {
+    costs
+        .validate()
+        .map_err(|m| Failure::input(anyhow::anyhow!(m)))?;
+    let v = Vehicle::load(vehicle).map_err(Failure::input)?;
+    let c = DriveCycle::load(cycle).map_err(Failure::input)?;
+    let problem = Problem::new(v, c, ProblemOptions::default()).map_err(Failure::input)?;
+    problem.require_battery("sizing").map_err(Failure::input)?;
+    let dp = strategy::preset::load("dp").map_err(Failure::input)?;
+    let modes = {
+        let mut progress = Progress::new("dp (modes)");
+        dp.plan(&problem, &mut progress).map_err(Failure::input)?
+    };
+    let convex = strategy::convex::Convex {
+        name: "convex".into(),
+        params: strategy::preset::convex_params(),
+    };
+    let r = convex
+        .size(&problem, &modes.controls, costs)
+        .map_err(Failure::input)?;
+    if json {
+        let mut s = serde_json::to_string_pretty(&serde_json::json!({
+            "schema_version": report::SCHEMA_VERSION,
+            "vehicle": problem.vehicle.name,
+            "cycle": problem.cycle.name(),
+            "sizing": r,
+        }))
+        .unwrap_or_default();
+        s.push('\n');
+        return Ok(s);
+    }
+    Ok(format!(
+        "{} on {}: battery {:.2} kWh (×{:.3} the preset's {:.2} kWh)\n  over {:.0} km at {:.2} EUR/L and {:.0} EUR/kWh: fuel {:.0} EUR + battery {:.0} EUR = {:.0} EUR (preset's pack: {:.0} EUR)\n  fuel on the cycle {:.1} g (preset's pack {:.1} g), modes from DP, vehicle mass unchanged\n  clarabel {} in {} iterations, {:.3} s; battery cone {} (largest slack {:.3} W)\n",
+        problem.vehicle.name,
+        problem.cycle.name(),
+        r.capacity_kwh,
+        r.scale,
+        r.nominal_capacity_kwh,
+        costs.distance_km,
+        costs.fuel_eur_per_l,
+        costs.battery_eur_per_kwh,
+        r.fuel_cost_eur,
+        r.battery_cost_eur,
+        r.total_cost_eur,
+        r.nominal_total_cost_eur,
+        r.fuel_g,
+        r.nominal_fuel_g,
+        r.solver_status,
+        r.solver_iterations,
+        r.solve_time_s,
+        if r.relaxation_tight {
+            "tight"
+        } else {
+            "NOT tight"
+        },
+        r.cone_slack_max_w
+    ))
+}
+
 pub fn accel(vehicle: &str, json: bool) -> Output {
     let v = Vehicle::load(vehicle).map_err(Failure::input)?;
     // A flat one-second template for the auxiliary loads.

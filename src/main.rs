@@ -129,6 +129,34 @@ enum Command {
         #[arg(long)]
         out: Option<std::path::PathBuf>,
     },
+    /// Battery sizing with the convex program: the pack size that minimises
+    /// fuel cost over a distance plus battery cost (modes from DP).
+    Size {
+        /// A vehicle preset name or a path to a TOML file.
+        #[arg(long)]
+        vehicle: String,
+        /// A built-in cycle name or a path to a CSV file.
+        #[arg(long)]
+        cycle: String,
+        /// Battery price [EUR/kWh].
+        #[arg(long, allow_negative_numbers = true)]
+        battery_cost: f64,
+        /// Fuel price [EUR/L] (an assumption: set yours).
+        #[arg(long, default_value_t = 1.80, allow_negative_numbers = true)]
+        fuel_price: f64,
+        /// Distance the battery serves, the cycle repeated [km] (an assumption: set yours).
+        #[arg(long, default_value_t = 150_000.0, allow_negative_numbers = true)]
+        distance_km: f64,
+        /// Smallest and largest pack scale (strings in parallel relative to the preset).
+        #[arg(long, num_args = 2, value_names = ["LOW", "HIGH"], default_values_t = [0.25, 8.0])]
+        scale_range: Vec<f64>,
+        /// Threads (0: all cores).
+        #[arg(long, default_value_t = 0)]
+        threads: usize,
+        /// Print JSON.
+        #[arg(long)]
+        json: bool,
+    },
     /// Acceleration test: 0–100 and 80–120 km/h, top speed, gradeability.
     Accel {
         /// A vehicle preset name or a path to a TOML file.
@@ -241,6 +269,25 @@ fn main() -> ExitCode {
             cli::simulate(&vehicle, &cycle, mode, json, out.as_deref())
         }
         Command::Accel { vehicle, json } => cli::accel(&vehicle, json),
+        Command::Size {
+            vehicle,
+            cycle,
+            battery_cost,
+            fuel_price,
+            distance_km,
+            scale_range,
+            threads,
+            json,
+        } => {
+            let costs = hevopt::strategy::convex::SizingCosts {
+                battery_eur_per_kwh: battery_cost,
+                fuel_eur_per_l: fuel_price,
+                distance_km,
+                scale_range: (scale_range[0], scale_range[1]),
+            };
+            hevopt::Threads::from_count(threads)
+                .install(|| cli::size(&vehicle, &cycle, costs, json))
+        }
         Command::Run {
             vehicle,
             cycle,

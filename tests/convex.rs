@@ -156,3 +156,88 @@ fn convex_with_the_ool_rules_modes() {
     .unwrap();
     assert!(run.replay.totals.corrected_fuel_g >= dp.replay.totals.corrected_fuel_g);
 }
+
+/// Battery sizing: σ* is optimal against pinned sizes around it (the convex
+/// program's own total at 0.8σ* and 1.25σ* is no lower), and a dearer battery
+/// gives a smaller one.
+#[test]
+fn battery_sizing_is_optimal_and_follows_the_battery_price() {
+    use hevopt::strategy::convex::SizingCosts;
+    let p = problem("p2", "jn1015").unwrap();
+    let modes = strategy::preset::load("dp")
+        .unwrap()
+        .plan(&p, &mut Silent)
+        .unwrap()
+        .controls;
+    let convex = Convex {
+        name: "convex".into(),
+        params: hevopt::strategy::preset::convex_params(),
+    };
+    let costs = |eur_per_kwh: f64, range: (f64, f64)| SizingCosts {
+        battery_eur_per_kwh: eur_per_kwh,
+        fuel_eur_per_l: 1.8,
+        distance_km: 150_000.0,
+        scale_range: range,
+    };
+    let best = convex.size(&p, &modes, costs(300.0, (0.25, 8.0))).unwrap();
+    assert_eq!(best.solver_status, "Solved");
+    assert!(best.relaxation_tight);
+    assert!(best.scale > 0.25 && best.scale < 8.0, "σ* = {}", best.scale);
+    assert!(
+        (best.total_cost_eur - best.fuel_cost_eur - best.battery_cost_eur).abs()
+            < 1e-6 * best.total_cost_eur
+    );
+    for factor in [0.8, 1.25] {
+        let s = best.scale * factor;
+        let pinned = convex.size(&p, &modes, costs(300.0, (s, s))).unwrap();
+        assert!((pinned.scale - s).abs() < 1e-6);
+        assert!(
+            pinned.total_cost_eur >= best.total_cost_eur - 1e-6 * best.total_cost_eur,
+            "σ = {s}: {} EUR < {} EUR at σ* = {}",
+            pinned.total_cost_eur,
+            best.total_cost_eur,
+            best.scale
+        );
+        // A larger pack burns less fuel.
+        assert_eq!(pinned.fuel_g > best.fuel_g, factor < 1.0);
+    }
+    let dear = convex.size(&p, &modes, costs(1000.0, (0.25, 8.0))).unwrap();
+    assert!(dear.scale < best.scale, "{} vs {}", dear.scale, best.scale);
+}
+
+#[test]
+fn size_runs_from_the_cli_and_rejects_bad_costs() {
+    let out = assert_cmd::Command::cargo_bin("hevopt")
+        .unwrap()
+        .args([
+            "size",
+            "--vehicle",
+            "p2",
+            "--cycle",
+            "jn1015",
+            "--battery-cost",
+            "300",
+            "--json",
+        ])
+        .assert()
+        .success()
+        .get_output()
+        .stdout
+        .clone();
+    let doc: serde_json::Value = serde_json::from_slice(&out).unwrap();
+    assert!(doc["sizing"]["capacity_kwh"].as_f64().unwrap() > 0.0);
+    assert_eq!(doc["sizing"]["costs"]["fuel_eur_per_l"], 1.8);
+    assert_cmd::Command::cargo_bin("hevopt")
+        .unwrap()
+        .args([
+            "size",
+            "--vehicle",
+            "p2",
+            "--cycle",
+            "jn1015",
+            "--battery-cost=-5",
+        ])
+        .assert()
+        .code(2)
+        .stderr(predicates::str::contains("battery cost"));
+}

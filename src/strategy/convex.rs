@@ -187,6 +187,10 @@ struct Solved {
     /// SOC after each step.
     soc: Vec<f64>,
     objective_fuel_g: f64,
+    /// σ (1 without sizing).
+    scale: f64,
+    /// The objective with its constant (EUR when sizing, else g).
+    objective_eur: f64,
     status: SolverStatus,
     iterations: u32,
     solve_time_s: f64,
@@ -275,8 +279,35 @@ fn solve_program(
     (soc0, soc_final): (f64, f64),
     max_iterations: u32,
 ) -> Result<Solved, StrategyError> {
+    solve_scaled(models, dt, battery, (soc0, soc_final), max_iterations, None)
+}
+
+/// Battery sizing: the pack scaled by σ (strings in parallel: capacity and
+/// current limits ×σ, resistance ÷σ, voltage unchanged), σ a variable, and
+/// the objective fuel·`euro_per_g` + σ·`euro_per_scale` \[EUR\].
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Sizing {
+    euro_per_g: f64,
+    euro_per_scale: f64,
+    scale_range: (f64, f64),
+}
+
+/// [`solve_program`] with the pack scale σ as variable `4N` — pinned to 1
+/// without `sizing`. Scaled, the energy bounds and the initial and final
+/// energy are σ times the nominal ones and the cone reads
+/// ρ_d·P⁺² + ρ_c·P⁻² ≤ σ·y: ‖(2√ρ_d P⁺, 2√ρ_c P⁻, y − σ)‖ ≤ y + σ.
+fn solve_scaled(
+    models: &[StepModel],
+    dt: &[f64],
+    battery: &BatteryModel,
+    (soc0, soc_final): (f64, f64),
+    max_iterations: u32,
+    sizing: Option<Sizing>,
+) -> Result<Solved, StrategyError> {
     let n = models.len();
-    let nv = 4 * n;
+    let nv = 4 * n + 1;
+    let sigma = 4 * n;
+    let weight = sizing.map_or(1.0, |z| z.euro_per_g);
     let (pb, pp, pm, e) = (
         |k: usize| 4 * k,
         |k: usize| 4 * k + 1,
@@ -291,13 +322,16 @@ fn solve_program(
             Some(f) => {
                 let [a0, a1, a2] = f.coefficients;
                 constant += dt[k] * a0;
-                q[pb(k)] = dt[k] * a1;
+                q[pb(k)] = weight * dt[k] * a1;
                 if a2 > 0.0 {
-                    p_diag.push((pb(k), 2.0 * dt[k] * a2));
+                    p_diag.push((pb(k), weight * 2.0 * dt[k] * a2));
                 }
             }
             None => constant += dt[k] * m.fixed_fuel,
         }
+    }
+    if let Some(z) = sizing {
+        q[sigma] = z.euro_per_scale;
     }
     let p = CscMatrix::new_from_triplets(
         nv,
@@ -313,16 +347,23 @@ fn solve_program(
         cols.push(c);
         vals.push(v);
     };
-    let e0 = battery.kj_per_soc * soc0;
-    // Zero cone: dynamics, fixed powers, final energy.
+    // Zero cone: dynamics (E_0 = σ·E_nominal(SOC₀)), fixed powers, final
+    // energy, and σ = 1 without sizing.
     for (k, &dt_k) in dt.iter().enumerate().take(n) {
         put(row, e(k), 1.0);
         if k > 0 {
             put(row, e(k - 1), -1.0);
+        } else {
+            put(row, sigma, -battery.kj_per_soc * soc0);
         }
         put(row, pp(k), dt_k);
         put(row, pm(k), -battery.eta_chg * dt_k);
-        b.push(if k == 0 { e0 } else { 0.0 });
+        b.push(0.0);
+        row += 1;
+    }
+    if sizing.is_none() {
+        put(row, sigma, 1.0);
+        b.push(1.0);
         row += 1;
     }
     for (k, m) in models.iter().enumerate() {
@@ -333,42 +374,53 @@ fn solve_program(
         }
     }
     put(row, e(n - 1), 1.0);
-    b.push(battery.kj_per_soc * soc_final);
+    put(row, sigma, -battery.kj_per_soc * soc_final);
+    b.push(0.0);
     row += 1;
     let zero_rows = row;
     // Nonnegative cone: bounds.
-    let mut bound = |row: &mut usize, c: usize, sign: f64, limit: f64, b: &mut Vec<f64>| {
-        put(*row, c, sign);
-        b.push(sign * limit);
-        *row += 1;
-    };
+    // sign·x_c ≤ sign·(limit + per_sigma·σ), i.e. s = sign·(limit + per_sigma·σ − x_c) ≥ 0.
+    let mut bound =
+        |row: &mut usize, c: usize, sign: f64, limit: f64, per_sigma: f64, b: &mut Vec<f64>| {
+            put(*row, c, sign);
+            if per_sigma != 0.0 {
+                put(*row, sigma, -sign * per_sigma);
+            }
+            b.push(sign * limit);
+            *row += 1;
+        };
     let (e_min, e_max) = (
         battery.kj_per_soc * battery.soc_min,
         battery.kj_per_soc * battery.soc_max,
     );
     for (k, m) in models.iter().enumerate() {
         if m.fit.is_some() {
-            bound(&mut row, pb(k), 1.0, m.hi_kw, &mut b);
-            bound(&mut row, pb(k), -1.0, m.lo_kw, &mut b);
+            bound(&mut row, pb(k), 1.0, m.hi_kw, 0.0, &mut b);
+            bound(&mut row, pb(k), -1.0, m.lo_kw, 0.0, &mut b);
         }
-        bound(&mut row, pp(k), -1.0, 0.0, &mut b);
-        bound(&mut row, pm(k), -1.0, 0.0, &mut b);
-        bound(&mut row, pp(k), 1.0, battery.p_dis_max_kw, &mut b);
-        bound(&mut row, pm(k), 1.0, battery.p_chg_max_kw, &mut b);
+        bound(&mut row, pp(k), -1.0, 0.0, 0.0, &mut b);
+        bound(&mut row, pm(k), -1.0, 0.0, 0.0, &mut b);
+        bound(&mut row, pp(k), 1.0, 0.0, battery.p_dis_max_kw, &mut b);
+        bound(&mut row, pm(k), 1.0, 0.0, battery.p_chg_max_kw, &mut b);
         if k + 1 < n {
-            bound(&mut row, e(k), 1.0, e_max, &mut b);
-            bound(&mut row, e(k), -1.0, e_min, &mut b);
+            bound(&mut row, e(k), 1.0, 0.0, e_max, &mut b);
+            bound(&mut row, e(k), -1.0, 0.0, e_min, &mut b);
         }
     }
+    if let Some(z) = sizing {
+        bound(&mut row, sigma, 1.0, z.scale_range.1, 0.0, &mut b);
+        bound(&mut row, sigma, -1.0, z.scale_range.0, 0.0, &mut b);
+    }
     let nonneg_rows = row - zero_rows;
-    // Second-order cones: y = P⁺ − P⁻ − P_b ≥ ρ_d P⁺² + ρ_c P⁻².
+    // Second-order cones: y = P⁺ − P⁻ − P_b, σ·y ≥ ρ_d P⁺² + ρ_c P⁻².
     let (sd, sc) = (2.0 * battery.rho_dis.sqrt(), 2.0 * battery.rho_chg.sqrt());
     for k in 0..n {
-        for (offset, rhs) in [(0, 1.0), (1, -1.0)] {
+        for (offset, sign) in [(0, -1.0), (1, 1.0)] {
             put(row + offset, pp(k), -1.0);
             put(row + offset, pm(k), 1.0);
             put(row + offset, pb(k), 1.0);
-            b.push(rhs);
+            put(row + offset, sigma, sign);
+            b.push(0.0);
         }
         put(row + 2, pp(k), -sd);
         b.push(0.0);
@@ -407,10 +459,12 @@ fn solve_program(
         )));
     }
     let x = &s.x;
+    let scale = x[sigma];
     let (mut slack_max_w, mut slack_step) = (0.0f64, 0);
     for k in 0..n {
         let y = x[pp(k)] - x[pm(k)] - x[pb(k)];
-        let loss = battery.rho_dis * x[pp(k)].powi(2) + battery.rho_chg * x[pm(k)].powi(2);
+        let loss =
+            (battery.rho_dis * x[pp(k)].powi(2) + battery.rho_chg * x[pm(k)].powi(2)) / scale;
         let slack = (y - loss) * 1000.0;
         if slack > slack_max_w {
             (slack_max_w, slack_step) = (slack, k);
@@ -418,8 +472,22 @@ fn solve_program(
     }
     Ok(Solved {
         p_b_kw: (0..n).map(|k| x[pb(k)]).collect(),
-        soc: (0..n).map(|k| x[e(k)] / battery.kj_per_soc).collect(),
-        objective_fuel_g: s.obj_val + constant,
+        soc: (0..n)
+            .map(|k| x[e(k)] / (battery.kj_per_soc * scale))
+            .collect(),
+        objective_fuel_g: constant
+            + models
+                .iter()
+                .enumerate()
+                .filter_map(|(k, m)| {
+                    m.fit.map(|f| {
+                        let [_, a1, a2] = f.coefficients;
+                        dt[k] * x[pb(k)] * (a1 + a2 * x[pb(k)])
+                    })
+                })
+                .sum::<f64>(),
+        scale,
+        objective_eur: s.obj_val + weight * constant,
         status: s.status,
         iterations: s.iterations,
         solve_time_s: s.solve_time,
@@ -586,6 +654,140 @@ impl Convex {
             aim += target - plant_final;
             aim = aim.clamp(battery.soc_min, battery.soc_max);
         }
+    }
+}
+
+/// What a battery costs and what fuel costs, for [`Convex::size`].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct SizingCosts {
+    /// Battery price \[EUR/kWh\].
+    pub battery_eur_per_kwh: f64,
+    /// Fuel price \[EUR/L\].
+    pub fuel_eur_per_l: f64,
+    /// Distance the battery serves, the cycle repeated \[km\].
+    pub distance_km: f64,
+    /// Range of the pack scale σ (strings in parallel relative to the preset).
+    pub scale_range: (f64, f64),
+}
+
+impl SizingCosts {
+    /// Checks the costs.
+    pub fn validate(&self) -> Result<(), String> {
+        let positive = |v: f64| v.is_finite() && v > 0.0;
+        if !(positive(self.battery_eur_per_kwh)
+            && positive(self.fuel_eur_per_l)
+            && positive(self.distance_km))
+        {
+            return Err(format!(
+                "battery cost, fuel price and distance must be positive, found {} EUR/kWh, {} EUR/L, {} km",
+                self.battery_eur_per_kwh, self.fuel_eur_per_l, self.distance_km
+            ));
+        }
+        let (a, b) = self.scale_range;
+        if !(positive(a) && a <= b && b.is_finite()) {
+            return Err(format!(
+                "the scale range must be 0 < low ≤ high, found [{a}, {b}]"
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// The jointly optimal battery size and power split ([`Convex::size`]).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SizingResult {
+    /// The costs assumed.
+    pub costs: SizingCosts,
+    /// σ*: the pack scale (strings in parallel relative to the preset).
+    pub scale: f64,
+    /// Pack energy at σ* \[kWh\] (V_oc at the target SOC × capacity).
+    pub capacity_kwh: f64,
+    /// The preset's \[kWh\].
+    pub nominal_capacity_kwh: f64,
+    /// Fuel on the cycle at σ* (fitted models) \[g\].
+    pub fuel_g: f64,
+    /// Fuel on the cycle with the preset's pack (same modes, fitted models) \[g\].
+    pub nominal_fuel_g: f64,
+    /// Fuel cost over the distance at σ* \[EUR\].
+    pub fuel_cost_eur: f64,
+    /// Battery cost at σ* \[EUR\].
+    pub battery_cost_eur: f64,
+    /// Their sum \[EUR\].
+    pub total_cost_eur: f64,
+    /// The same sum with the preset's pack \[EUR\].
+    pub nominal_total_cost_eur: f64,
+    /// clarabel's status, iterations and time of the sizing solve.
+    pub solver_status: String,
+    /// Iterations.
+    pub solver_iterations: u32,
+    /// \[s\].
+    pub solve_time_s: f64,
+    /// Largest cone slack at the optimum \[W\], and whether it is below [`TIGHT_W`].
+    pub cone_slack_max_w: f64,
+    /// Tight relaxation.
+    pub relaxation_tight: bool,
+}
+
+impl Convex {
+    /// Sizes the battery jointly with the power split (Murgovski, Johannesson,
+    /// Sjöberg, Egardt 2012): the pack scaled by σ — capacity, current limits
+    /// ×σ, resistance ÷σ — minimising the fuel cost over `distance_km` (the
+    /// cycle repeated) plus the battery's cost, for the modes of
+    /// `mode_controls` and the fits of the preset's powertrain. The vehicle's
+    /// mass and the modes do not change with σ (stated in the README).
+    pub fn size(
+        &self,
+        problem: &Problem,
+        mode_controls: &[usize],
+        costs: SizingCosts,
+    ) -> Result<SizingResult, StrategyError> {
+        costs.validate().map_err(StrategyError::Search)?;
+        let battery = Self::battery(problem)?;
+        let models = step_models(problem, mode_controls);
+        let distance_km = problem.cycle.stats().distance_m / 1000.0;
+        if distance_km <= 0.0 {
+            return Err(StrategyError::Search("the cycle covers no distance".into()));
+        }
+        let density = problem
+            .powertrain
+            .engine()
+            .map_or(745.0, |e| e.fuel.density_g_per_l);
+        let repetitions = costs.distance_km / distance_km;
+        let nominal_kwh = battery.kj_per_soc / 3600.0;
+        let sizing = Sizing {
+            euro_per_g: costs.fuel_eur_per_l / density * repetitions,
+            euro_per_scale: costs.battery_eur_per_kwh * nominal_kwh,
+            scale_range: costs.scale_range,
+        };
+        let ends = (problem.soc_initial, problem.soc_target);
+        let dt = &problem.table.dt_s;
+        let sized = solve_scaled(
+            &models,
+            dt,
+            &battery,
+            ends,
+            self.params.max_iterations,
+            Some(sizing),
+        )?;
+        let nominal = solve_program(&models, dt, &battery, ends, self.params.max_iterations)?;
+        let fuel_cost = |g: f64| g * sizing.euro_per_g;
+        Ok(SizingResult {
+            costs,
+            scale: sized.scale,
+            capacity_kwh: sized.scale * nominal_kwh,
+            nominal_capacity_kwh: nominal_kwh,
+            fuel_g: sized.objective_fuel_g,
+            nominal_fuel_g: nominal.objective_fuel_g,
+            fuel_cost_eur: fuel_cost(sized.objective_fuel_g),
+            battery_cost_eur: sized.scale * sizing.euro_per_scale,
+            total_cost_eur: sized.objective_eur,
+            nominal_total_cost_eur: fuel_cost(nominal.objective_fuel_g) + sizing.euro_per_scale,
+            solver_status: format!("{:?}", sized.status),
+            solver_iterations: sized.iterations,
+            solve_time_s: sized.solve_time_s,
+            cone_slack_max_w: sized.slack_max_w,
+            relaxation_tight: sized.slack_max_w <= TIGHT_W,
+        })
     }
 }
 

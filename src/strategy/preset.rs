@@ -28,6 +28,18 @@ pub fn preset_toml(name: &str) -> Option<&'static str> {
     })
 }
 
+/// The parameters of the embedded `convex` preset.
+pub fn convex_params() -> ConvexParams {
+    #[derive(Deserialize)]
+    struct File {
+        convex: ConvexParams,
+    }
+    let text = preset_toml("convex").expect("embedded");
+    toml::from_str::<File>(text)
+        .map(|f| f.convex)
+        .expect("the embedded convex preset parses (tested)")
+}
+
 /// A strategy preset that cannot be loaded.
 #[derive(Debug, thiserror::Error)]
 pub enum PresetError {
