@@ -32,7 +32,13 @@
 //! **Parallel and deterministic**: each stage is computed over the grid in
 //! parallel (rayon, in the caller's pool), every grid point independently;
 //! results do not depend on the thread count. Memory: the cost-to-go of every
-//! step, N·M f64 (1800 × 1001 × 8 B = 14 MiB for WLTC at 1001 points).
+//! step, N·M f64 per engine state (1800 × 1001 × 8 B = 14 MiB for WLTC at
+//! 1001 points; 28 MiB with the engine state), kept in [`DpSolution`] for
+//! export.
+//!
+//! **Refined stage grids, priced final SOC, engine state**: see
+//! `StageGrid`, [`TerminalSetting`] and [`DpInput::engine_start_g`]; the
+//! README's *Dynamic programming* section gives the measurements behind them.
 //!
 //! **On the plant**: [`Dp`] replays its plan; when the plant (RC branches)
 //! misses the target window it re-solves with the final window shifted by the
