@@ -678,8 +678,10 @@ fn stage_kernel(
 ) {
     #[cfg(target_arch = "x86_64")]
     {
-        if std::arch::is_x86_feature_detected!("avx512f") {
-            // SAFETY: the CPU has AVX-512F (checked just above).
+        if std::arch::is_x86_feature_detected!("avx512f")
+            && std::arch::is_x86_feature_detected!("avx512vl")
+        {
+            // SAFETY: the CPU has AVX-512F and VL (checked just above).
             return unsafe { stage_kernel_avx512(input, k, controls, cols, start, next, out) };
         }
         if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
@@ -770,7 +772,12 @@ fn stage_kernel_body(
             let xc = if xc > hi { hi } else { xc };
             let pos = (xc - g0) * inv_dx;
             let pos = if pos > 0.0 { pos } else { 0.0 };
-            let n0 = (pos as i32 as usize).min(m - 2);
+            // SAFETY: pos is finite and in [0, m] ⊂ i32 (x1 clamped to
+            // [lo, hi] inside the grid, m ≤ MAX_SOC_POINTS; a NaN x1 becomes pos = 0
+            // above), so the truncation is defined and equal to `as i32`, while
+            // it compiles to one vector conversion instead of the saturating
+            // cast's scalar code: 1.26 → 0.58 s on p2 WLTC 3b (criterion).
+            let n0 = (unsafe { pos.to_int_unchecked::<i32>() } as usize).min(m - 2);
             let w = pos - n0 as f64;
             // SAFETY: n0 ≤ m − 2, so n0 and n0 + 1 index `nodes` (length m).
             let (ja, jb) = unsafe { (*nodes.get_unchecked(n0), *nodes.get_unchecked(n0 + 1)) };
@@ -805,9 +812,9 @@ fn solve_with(
     plain: bool,
 ) -> Result<DpSolution, DpError> {
     input.validate().map_err(DpError::Input)?;
-    if soc_points < 3 {
+    if !(3..=MAX_SOC_POINTS).contains(&soc_points) {
         return Err(DpError::Input(format!(
-            "at least 3 SOC points are needed, found {soc_points}"
+            "3 to {MAX_SOC_POINTS} SOC points are needed, found {soc_points}"
         )));
     }
     let n = input.n_steps();
@@ -944,6 +951,9 @@ fn solve_with(
         cost_to_go: CostToGo { stages, stages_on },
     })
 }
+
+/// The most SOC points a solve takes (the stage kernel's indices are i32).
+pub const MAX_SOC_POINTS: usize = 1_000_000;
 
 /// Dead ends the forward pass may back out of, per step.
 const BACKTRACKS_PER_STEP: usize = 64;
@@ -1643,7 +1653,9 @@ mod tests {
         assert!(base.iter().any(|&b| f64::from_bits(b).is_finite()));
         #[cfg(target_arch = "x86_64")]
         {
-            if std::arch::is_x86_feature_detected!("avx512f") {
+            if std::arch::is_x86_feature_detected!("avx512f")
+                && std::arch::is_x86_feature_detected!("avx512vl")
+            {
                 // SAFETY: checked just above.
                 let wide = run(&|out| unsafe {
                     stage_kernel_avx512(&input, k, &controls, &cols, 0, &next, out)
