@@ -635,8 +635,10 @@ fn moves<'a>(
 /// 1e-17, under the 1e-12 window slack.
 const BISECTIONS: usize = 40;
 
-/// Grid points per parallel task of the stage kernel.
-const KERNEL_CHUNK: usize = 128;
+/// Grid points per parallel task of the stage kernel (criterion, p2 WLTC 3b:
+/// 64 → 0.75 s, 128 → 0.59 s, 256 → 0.52–0.57 s on 1 thread; 4 tasks for
+/// 1001 points keep 2 threads even).
+const KERNEL_CHUNK: usize = 256;
 
 /// The grid and its battery values as columns, for the stage kernel.
 struct GridColumns {
