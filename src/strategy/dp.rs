@@ -423,6 +423,19 @@ pub struct DpSolution {
     pub cost_to_go: CostToGo,
 }
 
+impl DpSolution {
+    /// ∂J₀/∂x at the initial SOC \[g per unit SOC\]: a central difference over
+    /// two grid cells (one-sided at a window edge); `None` where J₀ is not
+    /// finite on both sides.
+    pub fn initial_gradient(&self, input: &DpInput) -> Option<f64> {
+        let h = 2.0 * (input.soc_max - input.soc_min) / (self.soc_points - 1) as f64;
+        let x0 = input.soc_initial;
+        let (a, b) = ((x0 - h).max(input.soc_min), (x0 + h).min(input.soc_max));
+        let gradient = (self.cost_to_go.at(0, b) - self.cost_to_go.at(0, a)) / (b - a);
+        gradient.is_finite().then_some(gradient)
+    }
+}
+
 /// J_k(x) of a solved DP: the grid, and per step the nodes and the feasible
 /// interval of the boundary-line method.
 #[derive(Debug, Clone, PartialEq)]
@@ -1264,18 +1277,19 @@ const PRICING_POINTS: usize = 101;
 /// central difference of two pre-solve cells (one-sided at a window edge);
 /// `None` where J₀ is not finite on both sides.
 pub fn marginal_soc_value(input: &DpInput, observer: &mut dyn Observer) -> Option<f64> {
-    let points = PRICING_POINTS;
-    let plain = DpInput {
-        terminal: TerminalCost::NONE,
-        ..input.clone()
+    // Priced without a terminal cost: copy the problem only when it has one.
+    let unpriced;
+    let input = if input.terminal == TerminalCost::NONE {
+        input
+    } else {
+        unpriced = DpInput {
+            terminal: TerminalCost::NONE,
+            ..input.clone()
+        };
+        &unpriced
     };
-    let sol = solve(&plain, points, observer).ok()?;
-    let h = 2.0 * (input.soc_max - input.soc_min) / (points - 1) as f64;
-    let x0 = input.soc_initial;
-    let (a, b) = ((x0 - h).max(input.soc_min), (x0 + h).min(input.soc_max));
-    let (ja, jb) = (sol.cost_to_go.at(0, a), sol.cost_to_go.at(0, b));
-    let slope = -(jb - ja) / (b - a);
-    (ja.is_finite() && jb.is_finite() && slope.is_finite()).then_some(slope.max(0.0))
+    let sol = solve(input, PRICING_POINTS, observer).ok()?;
+    sol.initial_gradient(input).map(|g| (-g).max(0.0))
 }
 
 /// The DP strategy.
@@ -1332,14 +1346,11 @@ impl Strategy for Dp {
             let plant_final = super::ecms::plant_soc_final(problem, &sol.controls)?;
             let miss = plant_final - target;
             if miss.abs() <= tol || solves > PLANT_CORRECTIONS {
-                let x0 = input.soc_initial;
-                let h = 2.0 * (input.soc_max - input.soc_min) / (sol.soc_points - 1) as f64;
-                let (a, b) = ((x0 - h).max(lo_limit), (x0 + h).min(hi_limit));
-                let gradient = (sol.cost_to_go.at(0, b) - sol.cost_to_go.at(0, a)) / (b - a);
+                let gradient = sol.initial_gradient(&input);
                 return Ok(Plan {
                     controls: sol.controls,
                     equivalence_factor: None,
-                    costate0: gradient.is_finite().then_some(gradient),
+                    costate0: gradient,
                     iterations: Some(solves),
                     evaluations,
                     convex: None,

@@ -232,12 +232,14 @@ pub fn read(path: &Path) -> Result<DpInput, NpzError> {
     let names = npz
         .names()
         .map_err(|e| fail(format!("not an .npz file: {e}")))?;
-    let mut terminal = [0.0; 5];
-    for (name, slot) in OPTIONAL_SCALARS.iter().zip(terminal.iter_mut()) {
-        if names
+    let has = |name: &str| {
+        names
             .iter()
             .any(|n| n == name || *n == format!("{name}.npy"))
-        {
+    };
+    let mut optional = [0.0; 5];
+    for (name, slot) in OPTIONAL_SCALARS.iter().zip(optional.iter_mut()) {
+        if has(name) {
             let a: Array0<f64> = npz
                 .by_name(name)
                 .map_err(|e| fail(format!("array `{name}` (f64, 0-d): {e}")))?;
@@ -250,11 +252,8 @@ pub fn read(path: &Path) -> Result<DpInput, NpzError> {
         surplus_g_per_soc,
         engine_start_g,
         engine_on_initial,
-    ] = terminal;
-    let engine_on: Vec<bool> = if names
-        .iter()
-        .any(|n| n == "engine_on" || n == "engine_on.npy")
-    {
+    ] = optional;
+    let engine_on: Vec<bool> = if has("engine_on") {
         let a: Array2<f64> = npz
             .by_name("engine_on")
             .map_err(|e| fail(format!("array `engine_on` (f64, [N, U], 0 or 1): {e}")))?;
