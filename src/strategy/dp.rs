@@ -300,12 +300,9 @@ impl DpInput {
     fn step_with(&self, k: usize, x: f64, p: f64, battery: &[f64; 3]) -> Option<f64> {
         let [v, r_dis, r_chg] = *battery;
         let r = if p > 0.0 { r_dis } else { r_chg };
-        let disc = v * v - 4.0 * r * p;
-        if disc < 0.0 {
-            return None;
-        }
-        let i = 2.0 * p / (v + disc.sqrt());
-        if i > self.current_max_discharge_a || i < -self.current_max_charge_a {
+        let i = battery_current(v, r, 0.5 / r, p);
+        // NaN (no real root) fails both comparisons.
+        if !(i <= self.current_max_discharge_a && i >= -self.current_max_charge_a) {
             return None;
         }
         let eta = if i < 0.0 {
@@ -518,6 +515,28 @@ pub enum DpError {
 
 /// Round-off slack of the closed SOC windows and intervals.
 const EPS: f64 = 1e-12;
+
+/// Resistances below this \[Ω\] are an ideal source: I = P/V (the dropped
+/// term, 4RP/V², is < 1e-8 of the current at this R for any P a vehicle
+/// battery sees).
+const R_IDEAL_OHM: f64 = 1e-9;
+
+/// The current \[A\] a battery with open-circuit voltage `v` \[V\] and
+/// internal resistance `r` \[Ω\] delivers at terminal power `p` \[W\]
+/// (positive = discharge): the smaller root of P = V·I − R·I² (seed (2.36)),
+/// I = (V − √(V² − 4RP)) / (2R) (2.37),
+/// with `h` = 1/(2R) given (the stage kernel keeps it per grid point and so
+/// needs no division); NaN where V² < 4RP (no real root). Below
+/// [`R_IDEAL_OHM`]: P/V. The absolute round-off, ≈ ulp(V)/(2R) ≈ 1e-13 A
+/// at 0.1 Ω, is far below anything a SOC grid resolves.
+#[inline(always)]
+fn battery_current(v: f64, r: f64, h: f64, p: f64) -> f64 {
+    if r >= R_IDEAL_OHM {
+        (v - (v * v - 4.0 * r * p).sqrt()) * h
+    } else {
+        p / v
+    }
+}
 /// A query this close to a node (in cell fractions) takes the node's value,
 /// so transitions that land on grid points stay exact.
 const SNAP: f64 = 1e-9;
@@ -659,15 +678,28 @@ struct GridColumns {
     v: Vec<f64>,
     r_dis: Vec<f64>,
     r_chg: Vec<f64>,
+    /// 1/(2R) for discharge and charge (the [`battery_current`] factor).
+    h_dis: Vec<f64>,
+    h_chg: Vec<f64>,
+    /// Every resistance is at least [`R_IDEAL_OHM`]: the current needs no
+    /// P/V branch.
+    resistive: bool,
 }
 
 impl GridColumns {
     fn new(grid: &[f64], battery: &[[f64; 3]]) -> Self {
+        let column = |f: &dyn Fn(&[f64; 3]) -> f64| battery.iter().map(f).collect::<Vec<f64>>();
+        let resistive = battery
+            .iter()
+            .all(|b| b[1] >= R_IDEAL_OHM && b[2] >= R_IDEAL_OHM);
         Self {
             x: grid.to_vec(),
-            v: battery.iter().map(|b| b[0]).collect(),
-            r_dis: battery.iter().map(|b| b[1]).collect(),
-            r_chg: battery.iter().map(|b| b[2]).collect(),
+            v: column(&|b| b[0]),
+            r_dis: column(&|b| b[1]),
+            r_chg: column(&|b| b[2]),
+            h_dis: column(&|b| 0.5 / b[1]),
+            h_chg: column(&|b| 0.5 / b[2]),
+            resistive,
         }
     }
 }
@@ -676,10 +708,12 @@ impl GridColumns {
 /// [`best_move_with`] at every point, bit for bit, computed control-outer /
 /// SOC-inner with the per-control constants hoisted and the interpolation of
 /// [`interpolate`] inline. The inner loop has no branches (infeasible
-/// transitions are masked to ∞ by selects), so LLVM vectorises it; it is
-/// compiled for AVX-512, for AVX2 + FMA and for the baseline, and the widest
-/// the CPU has is chosen at run time. The same IEEE operations in the same
-/// order in every variant (Rust never contracts a·b + c into an FMA), so the
+/// transitions are masked to ∞ by selects). Variants: hand-written AVX-512
+/// ([`stage_kernel_avx512`], where every resistance is above
+/// [`R_IDEAL_OHM`]); otherwise [`stage_kernel_body`], which LLVM vectorises,
+/// compiled for AVX-512, for AVX2 + FMA and for the baseline; the widest the
+/// CPU has is chosen at run time. The same IEEE operations in the same order
+/// in every variant (Rust never contracts a·b + c into an FMA), so the
 /// variants agree bit for bit.
 #[allow(clippy::too_many_arguments)]
 fn stage_kernel(
@@ -691,24 +725,203 @@ fn stage_kernel(
     next: &Stage,
     out: &mut [f64],
 ) {
+    let resistive = cols.resistive;
     #[cfg(target_arch = "x86_64")]
     {
         if std::arch::is_x86_feature_detected!("avx512f")
             && std::arch::is_x86_feature_detected!("avx512vl")
         {
             // SAFETY: the CPU has AVX-512F and VL (checked just above).
-            return unsafe { stage_kernel_avx512(input, k, controls, cols, start, next, out) };
+            unsafe {
+                if resistive {
+                    stage_kernel_avx512(input, k, controls, cols, start, next, out)
+                } else {
+                    stage_kernel_avx512_auto::<true>(input, k, controls, cols, start, next, out)
+                }
+            }
+            return;
         }
         if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
         {
             // SAFETY: the CPU has AVX2 and FMA (checked just above).
-            return unsafe { stage_kernel_avx2(input, k, controls, cols, start, next, out) };
+            unsafe {
+                if resistive {
+                    stage_kernel_avx2::<false>(input, k, controls, cols, start, next, out)
+                } else {
+                    stage_kernel_avx2::<true>(input, k, controls, cols, start, next, out)
+                }
+            }
+            return;
         }
     }
-    stage_kernel_body(input, k, controls, cols, start, next, out)
+    if resistive {
+        stage_kernel_body::<false>(input, k, controls, cols, start, next, out)
+    } else {
+        stage_kernel_body::<true>(input, k, controls, cols, start, next, out)
+    }
 }
 
-/// [`stage_kernel_body`] compiled for AVX-512.
+/// [`stage_kernel_body`] compiled for AVX-512 (auto-vectorised).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f,avx512vl,avx2,fma")]
+#[allow(clippy::too_many_arguments)]
+fn stage_kernel_avx512_auto<const IDEAL: bool>(
+    input: &DpInput,
+    k: usize,
+    controls: &[(f64, f64)],
+    cols: &GridColumns,
+    start: usize,
+    next: &Stage,
+    out: &mut [f64],
+) {
+    stage_kernel_body::<IDEAL>(input, k, controls, cols, start, next, out)
+}
+
+/// [`stage_kernel_body`] compiled for AVX2 + FMA.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2,fma")]
+#[allow(clippy::too_many_arguments)]
+fn stage_kernel_avx2<const IDEAL: bool>(
+    input: &DpInput,
+    k: usize,
+    controls: &[(f64, f64)],
+    cols: &GridColumns,
+    start: usize,
+    next: &Stage,
+    out: &mut [f64],
+) {
+    stage_kernel_body::<IDEAL>(input, k, controls, cols, start, next, out)
+}
+
+/// The per-stage constants of the kernel.
+struct KernelConstants {
+    /// Δt_k / (3600·Q) \[1/A\].
+    c: f64,
+    /// Successor window with its slack.
+    x_min: f64,
+    x_max: f64,
+    /// Current limits \[A\] (charge negative).
+    imax: f64,
+    imin: f64,
+}
+
+impl KernelConstants {
+    fn new(input: &DpInput, k: usize, next: &Stage) -> Self {
+        Self {
+            c: input.dt_s[k] / (3600.0 * input.capacity_ah),
+            x_min: (input.soc_min - EPS).max(next.lo - EPS),
+            x_max: (input.soc_max + EPS).min(next.hi + EPS),
+            imax: input.current_max_discharge_a,
+            imin: -input.current_max_charge_a,
+        }
+    }
+}
+
+/// The stage kernel's arithmetic, inlined into each ISA variant, on grid
+/// points `start + from..start + out.len()`. `IDEAL`: some resistance is
+/// below [`R_IDEAL_OHM`], so each current takes [`battery_current`]'s
+/// branch; otherwise its first.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn stage_kernel_body<const IDEAL: bool>(
+    input: &DpInput,
+    k: usize,
+    controls: &[(f64, f64)],
+    cols: &GridColumns,
+    start: usize,
+    next: &Stage,
+    out: &mut [f64],
+) {
+    stage_kernel_span::<IDEAL>(input, k, controls, cols, start, next, out, 0)
+}
+
+/// [`stage_kernel_body`] on `out[from..]` only.
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn stage_kernel_span<const IDEAL: bool>(
+    input: &DpInput,
+    k: usize,
+    controls: &[(f64, f64)],
+    cols: &GridColumns,
+    start: usize,
+    next: &Stage,
+    out: &mut [f64],
+    from: usize,
+) {
+    let end = start + out.len();
+    let (xs, vs) = (&cols.x[start..end], &cols.v[start..end]);
+    let KernelConstants {
+        c,
+        x_min,
+        x_max,
+        imax,
+        imin,
+    } = KernelConstants::new(input, k, next);
+    let nodes = &next.nodes[..];
+    let m = nodes.len();
+    let (g0, inv_dx, lo, hi) = (next.origin, next.inv_dx, next.lo, next.hi);
+    let out = &mut out[from..];
+    let (xs, vs) = (&xs[from..], &vs[from..]);
+    for &(cost, p) in controls {
+        // Signs: I has the sign of P, so R and η are per control.
+        let (rs, hs) = if p > 0.0 {
+            (&cols.r_dis[start..end], &cols.h_dis[start..end])
+        } else {
+            (&cols.r_chg[start..end], &cols.h_chg[start..end])
+        };
+        let (rs, hs) = (&rs[from..], &hs[from..]);
+        let eta = if p < 0.0 {
+            input.coulombic_efficiency_charge
+        } else {
+            1.0
+        };
+        for (j, best) in out.iter_mut().enumerate() {
+            let (x, v, r, h) = (xs[j], vs[j], rs[j], hs[j]);
+            let i = if IDEAL {
+                battery_current(v, r, h, p)
+            } else {
+                (v - (v * v - 4.0 * r * p).sqrt()) * h
+            };
+            let x1 = x - eta * i * c;
+            // `&`, not `&&`: no branches. A NaN (no real root) fails every compare.
+            let ok = (i <= imax) & (i >= imin) & (x1 >= x_min) & (x1 <= x_max);
+            // `interpolate`, as selects.
+            let xc = if x1 < lo { lo } else { x1 };
+            let xc = if xc > hi { hi } else { xc };
+            let pos = (xc - g0) * inv_dx;
+            let pos = if pos > 0.0 { pos } else { 0.0 };
+            // SAFETY: pos is finite and in [0, m] ⊂ i32 (x1 clamped to
+            // [lo, hi] inside the grid, m ≤ MAX_SOC_POINTS; a NaN x1 becomes pos = 0
+            // above), so the truncation is defined and equal to `as i32`, while
+            // it compiles to one vector conversion instead of the saturating
+            // cast's scalar code: 1.26 → 0.58 s on p2 WLTC 3b (criterion).
+            let n0 = unsafe { pos.to_int_unchecked::<i32>() }.min(m as i32 - 2);
+            let w = pos - f64::from(n0);
+            // SAFETY: 0 ≤ n0 ≤ m − 2, so n0 and n0 + 1 index `nodes` (length m).
+            let (ja, jb) = unsafe {
+                let n0 = n0 as usize;
+                (*nodes.get_unchecked(n0), *nodes.get_unchecked(n0 + 1))
+            };
+            let future = if w <= SNAP {
+                ja
+            } else if w >= 1.0 - SNAP {
+                jb
+            } else {
+                ja + w * (jb - ja)
+            };
+            let total = if ok { cost + future } else { f64::INFINITY };
+            *best = if total < *best { total } else { *best };
+        }
+    }
+}
+
+/// The stage kernel by hand in AVX-512, for grids whose every resistance is
+/// at least [`R_IDEAL_OHM`]: [`stage_kernel_body`]'s operations in its order,
+/// 8 grid points per vector, and the two cost-to-go values of each point as
+/// two contiguous loads where the 8 points' cells are consecutive (nearly
+/// always: the successor SOC moves with the SOC), a gather otherwise. The
+/// index arithmetic in i32 lanes. The last `out.len() % 8` points go through
+/// [`stage_kernel_span`].
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx512vl,avx2,fma")]
 #[allow(clippy::too_many_arguments)]
@@ -721,92 +934,91 @@ fn stage_kernel_avx512(
     next: &Stage,
     out: &mut [f64],
 ) {
-    stage_kernel_body(input, k, controls, cols, start, next, out)
-}
-
-/// [`stage_kernel_body`] compiled for AVX2 + FMA.
-#[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2,fma")]
-#[allow(clippy::too_many_arguments)]
-fn stage_kernel_avx2(
-    input: &DpInput,
-    k: usize,
-    controls: &[(f64, f64)],
-    cols: &GridColumns,
-    start: usize,
-    next: &Stage,
-    out: &mut [f64],
-) {
-    stage_kernel_body(input, k, controls, cols, start, next, out)
-}
-
-/// The stage kernel's arithmetic, inlined into each ISA variant.
-#[inline(always)]
-#[allow(clippy::too_many_arguments)]
-fn stage_kernel_body(
-    input: &DpInput,
-    k: usize,
-    controls: &[(f64, f64)],
-    cols: &GridColumns,
-    start: usize,
-    next: &Stage,
-    out: &mut [f64],
-) {
-    let end = start + out.len();
-    let (xs, vs) = (&cols.x[start..end], &cols.v[start..end]);
-    let c = input.dt_s[k] / (3600.0 * input.capacity_ah);
-    let (x_min, x_max) = (
-        (input.soc_min - EPS).max(next.lo - EPS),
-        (input.soc_max + EPS).min(next.hi + EPS),
-    );
-    let (imax, imin) = (input.current_max_discharge_a, -input.current_max_charge_a);
+    use std::arch::x86_64::*;
+    debug_assert!(cols.resistive);
+    let n = out.len();
+    let end = start + n;
+    let full = n / 8 * 8;
+    let KernelConstants {
+        c,
+        x_min,
+        x_max,
+        imax,
+        imin,
+    } = KernelConstants::new(input, k, next);
     let nodes = &next.nodes[..];
     let m = nodes.len();
     let (g0, inv_dx, lo, hi) = (next.origin, next.inv_dx, next.lo, next.hi);
+    let (xs, vs) = (&cols.x[start..end], &cols.v[start..end]);
+    let splat = _mm512_set1_pd;
+    let (four, c_v, imax_v, imin_v) = (splat(4.0), splat(c), splat(imax), splat(imin));
+    let (x_min_v, x_max_v, lo_v, hi_v) = (splat(x_min), splat(x_max), splat(lo), splat(hi));
+    let (g0_v, inv_dx_v, zero, inf) = (splat(g0), splat(inv_dx), splat(0.0), splat(f64::INFINITY));
+    let (snap_lo, snap_hi) = (splat(SNAP), splat(1.0 - SNAP));
+    let iota = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+    let n_max = _mm256_set1_epi32(m as i32 - 2);
     for &(cost, p) in controls {
-        // Signs: I has the sign of P (V + √disc > 0), so R and η are per control.
-        let rs = if p > 0.0 {
-            &cols.r_dis[start..end]
+        let (rs, hs) = if p > 0.0 {
+            (&cols.r_dis[start..end], &cols.h_dis[start..end])
         } else {
-            &cols.r_chg[start..end]
+            (&cols.r_chg[start..end], &cols.h_chg[start..end])
         };
         let eta = if p < 0.0 {
             input.coulombic_efficiency_charge
         } else {
             1.0
         };
-        for (j, best) in out.iter_mut().enumerate() {
-            let (x, v) = (xs[j], vs[j]);
-            let disc = v * v - 4.0 * rs[j] * p;
-            let i = 2.0 * p / (v + disc.sqrt());
-            let x1 = x - eta * i * c;
-            // `&`, not `&&`: no branches. A NaN (disc < 0) fails every compare.
-            let ok = (disc >= 0.0) & (i <= imax) & (i >= imin) & (x1 >= x_min) & (x1 <= x_max);
-            // `interpolate`, as selects.
-            let xc = if x1 < lo { lo } else { x1 };
-            let xc = if xc > hi { hi } else { xc };
-            let pos = (xc - g0) * inv_dx;
-            let pos = if pos > 0.0 { pos } else { 0.0 };
-            // SAFETY: pos is finite and in [0, m] ⊂ i32 (x1 clamped to
-            // [lo, hi] inside the grid, m ≤ MAX_SOC_POINTS; a NaN x1 becomes pos = 0
-            // above), so the truncation is defined and equal to `as i32`, while
-            // it compiles to one vector conversion instead of the saturating
-            // cast's scalar code: 1.26 → 0.58 s on p2 WLTC 3b (criterion).
-            let n0 = (unsafe { pos.to_int_unchecked::<i32>() } as usize).min(m - 2);
-            let w = pos - n0 as f64;
-            // SAFETY: n0 ≤ m − 2, so n0 and n0 + 1 index `nodes` (length m).
-            let (ja, jb) = unsafe { (*nodes.get_unchecked(n0), *nodes.get_unchecked(n0 + 1)) };
-            let future = if w <= SNAP {
-                ja
-            } else if w >= 1.0 - SNAP {
-                jb
-            } else {
-                ja + w * (jb - ja)
-            };
-            let total = if ok { cost + future } else { f64::INFINITY };
-            *best = if total < *best { total } else { *best };
+        let (p_v, eta_v, cost_v) = (splat(p), splat(eta), splat(cost));
+        for j in (0..full).step_by(8) {
+            // SAFETY: j + 8 ≤ full ≤ n = the length of out and of every column
+            // slice; the cost-to-go indices are in [0, m − 2] (see
+            // `stage_kernel_span`), and the contiguous loads read
+            // nodes[base..base + 9] only when lane 7's index base + 7 ≤ m − 2.
+            unsafe {
+                let x = _mm512_loadu_pd(xs.as_ptr().add(j));
+                let v = _mm512_loadu_pd(vs.as_ptr().add(j));
+                let r = _mm512_loadu_pd(rs.as_ptr().add(j));
+                let h = _mm512_loadu_pd(hs.as_ptr().add(j));
+                let disc = _mm512_sub_pd(
+                    _mm512_mul_pd(v, v),
+                    _mm512_mul_pd(_mm512_mul_pd(four, r), p_v),
+                );
+                let i = _mm512_mul_pd(_mm512_sub_pd(v, _mm512_sqrt_pd(disc)), h);
+                let x1 = _mm512_sub_pd(x, _mm512_mul_pd(_mm512_mul_pd(eta_v, i), c_v));
+                let ok = _mm512_cmp_pd_mask::<_CMP_LE_OQ>(i, imax_v);
+                let ok = _mm512_mask_cmp_pd_mask::<_CMP_GE_OQ>(ok, i, imin_v);
+                let ok = _mm512_mask_cmp_pd_mask::<_CMP_GE_OQ>(ok, x1, x_min_v);
+                let ok = _mm512_mask_cmp_pd_mask::<_CMP_LE_OQ>(ok, x1, x_max_v);
+                // max(a, b) = a > b ? a : b and min(a, b) = a < b ? a : b,
+                // the second operand on NaN: the selects of the generic body.
+                let xc = _mm512_min_pd(hi_v, _mm512_max_pd(lo_v, x1));
+                let pos = _mm512_mul_pd(_mm512_sub_pd(xc, g0_v), inv_dx_v);
+                let pos = _mm512_max_pd(pos, zero);
+                let n0 = _mm256_min_epi32(_mm512_cvttpd_epi32(pos), n_max);
+                let w = _mm512_sub_pd(pos, _mm512_cvtepi32_pd(n0));
+                let base = _mm256_extract_epi32::<0>(n0);
+                let consecutive = _mm256_add_epi32(_mm256_set1_epi32(base), iota);
+                let (ja, jb) = if _mm256_cmpeq_epi32_mask(n0, consecutive) == 0xFF {
+                    let q = nodes.as_ptr().add(base as usize);
+                    (_mm512_loadu_pd(q), _mm512_loadu_pd(q.add(1)))
+                } else {
+                    (
+                        _mm512_i32gather_pd::<8>(n0, nodes.as_ptr()),
+                        _mm512_i32gather_pd::<8>(n0, nodes.as_ptr().add(1)),
+                    )
+                };
+                let line = _mm512_add_pd(ja, _mm512_mul_pd(w, _mm512_sub_pd(jb, ja)));
+                let future =
+                    _mm512_mask_mov_pd(line, _mm512_cmp_pd_mask::<_CMP_GE_OQ>(w, snap_hi), jb);
+                let future =
+                    _mm512_mask_mov_pd(future, _mm512_cmp_pd_mask::<_CMP_LE_OQ>(w, snap_lo), ja);
+                let total = _mm512_mask_add_pd(inf, ok, cost_v, future);
+                let o = out.as_mut_ptr().add(j);
+                _mm512_storeu_pd(o, _mm512_min_pd(total, _mm512_loadu_pd(o)));
+            }
         }
     }
+    stage_kernel_span::<false>(input, k, controls, cols, start, next, out, full);
 }
 
 /// Solves the DP on `soc_points` grid points in the current rayon pool.
@@ -1637,52 +1849,113 @@ mod tests {
         }
     }
 
-    /// Every ISA variant of the stage kernel this CPU runs gives the baseline's
-    /// values bit for bit, on a real stage with a boundary-line interval.
+    /// Every variant of the stage kernel this CPU runs gives the baseline's
+    /// values bit for bit, on a real stage with a boundary-line interval: the
+    /// hand-written AVX-512 kernel and the compiled ones on p2's battery, and
+    /// the ideal-source branch on a battery whose resistance is zero over
+    /// part of the SOC axis. The stage's grid is finer than the next stage's,
+    /// so the AVX-512 kernel takes both its contiguous loads and its gathers.
     #[test]
     fn every_kernel_variant_equals_the_baseline_bit_for_bit() {
         let input = p2_jn1015();
-        let m = 301;
-        let grid: Vec<f64> = (0..m)
-            .map(|i| input.soc_min + (input.soc_max - input.soc_min) * i as f64 / (m - 1) as f64)
-            .collect();
-        let battery: Vec<[f64; 3]> = grid.iter().map(|&x| input.battery_at(x)).collect();
-        let cols = GridColumns::new(&grid, &battery);
-        // A next stage: a smooth cost-to-go on an interval inside the window.
-        let values: Vec<f64> = grid.iter().map(|&x| 40.0 * (0.7 - x).powi(2)).collect();
-        let (lo, hi) = (grid[40] + 0.3 * (grid[1] - grid[0]), grid[260] - 0.7e-3);
-        let next = Stage::new(&grid, values, lo, hi, 5.0, 0.1);
-        let k = input.n_steps() / 2;
-        let controls: Vec<(f64, f64)> = (0..input.n_controls)
-            .filter_map(|u| input.entry(k, u))
-            .map(|(f, p)| (f * input.dt_s[k], p))
-            .collect();
-        let run = |variant: &dyn Fn(&mut [f64])| {
-            let mut out = vec![f64::INFINITY; m];
-            variant(&mut out);
-            out.iter().map(|v| v.to_bits()).collect::<Vec<u64>>()
+        let mut ideal = input.clone();
+        let half = ideal.soc_axis.len() / 2;
+        ideal.r_discharge_ohm[..half].fill(0.0);
+        ideal.r_charge_ohm[..half].fill(0.0);
+        let window = |m: usize| -> Vec<f64> {
+            (0..m)
+                .map(|i| {
+                    input.soc_min + (input.soc_max - input.soc_min) * i as f64 / (m - 1) as f64
+                })
+                .collect()
         };
-        let base = run(&|out| stage_kernel_body(&input, k, &controls, &cols, 0, &next, out));
-        assert!(base.iter().any(|&b| f64::from_bits(b).is_finite()));
-        #[cfg(target_arch = "x86_64")]
-        {
-            if std::arch::is_x86_feature_detected!("avx512f")
-                && std::arch::is_x86_feature_detected!("avx512vl")
-            {
-                // SAFETY: checked just above.
-                let wide = run(&|out| unsafe {
-                    stage_kernel_avx512(&input, k, &controls, &cols, 0, &next, out)
+        let (m, coarse) = (301, window(301));
+        // A next stage: a smooth cost-to-go on an interval inside the window.
+        let values: Vec<f64> = coarse.iter().map(|&x| 40.0 * (0.7 - x).powi(2)).collect();
+        let (lo, hi) = (
+            coarse[40] + 0.3 * (coarse[1] - coarse[0]),
+            coarse[260] - 0.7e-3,
+        );
+        let next = Stage::new(&coarse, values, lo, hi, 5.0, 0.1);
+        let k = input.n_steps() / 2;
+        for (label, input, grid) in [
+            ("p2", &input, coarse.clone()),
+            ("p2, a finer stage grid", &input, window(2 * m - 1)),
+            ("ideal over half the axis", &ideal, coarse.clone()),
+        ] {
+            let battery: Vec<[f64; 3]> = grid.iter().map(|&x| input.battery_at(x)).collect();
+            let cols = GridColumns::new(&grid, &battery);
+            assert_eq!(cols.resistive, label.starts_with("p2"), "{label}");
+            let controls: Vec<(f64, f64)> = (0..input.n_controls)
+                .filter_map(|u| input.entry(k, u))
+                .map(|(f, p)| (f * input.dt_s[k], p))
+                .collect();
+            let n = grid.len() - 3; // not a multiple of 8: the scalar tail runs
+            let run = |variant: &dyn Fn(&mut [f64])| {
+                let mut out = vec![f64::INFINITY; n];
+                variant(&mut out);
+                out.iter().map(|v| v.to_bits()).collect::<Vec<u64>>()
+            };
+            let start = 2;
+            let base = run(&|out| {
+                stage_kernel_body::<true>(input, k, &controls, &cols, start, &next, out)
+            });
+            let finite = base
+                .iter()
+                .filter(|&&b| f64::from_bits(b).is_finite())
+                .count();
+            assert!(finite > n / 2, "{label}: {finite} of {n} finite");
+            // The plain recursion, point by point.
+            let plain: Vec<u64> = (start..start + n)
+                .map(|i| {
+                    let b = [cols.v[i], cols.r_dis[i], cols.r_chg[i]];
+                    let next = Next {
+                        stages: Some((&next, &next)),
+                        running: true,
+                    };
+                    best_move_with(input, k, cols.x[i], &b, next).map_or(f64::INFINITY, |b| b.0)
+                })
+                .map(f64::to_bits)
+                .collect();
+            assert_eq!(plain, base, "{label}: plain recursion");
+            let dispatched =
+                run(&|out| stage_kernel(input, k, &controls, &cols, start, &next, out));
+            assert_eq!(dispatched, base, "{label}: dispatched");
+            if cols.resistive {
+                let fast = run(&|out| {
+                    stage_kernel_body::<false>(input, k, &controls, &cols, start, &next, out)
                 });
-                assert_eq!(wide, base, "AVX-512");
+                assert_eq!(fast, base, "{label}: resistive body");
             }
-            if std::arch::is_x86_feature_detected!("avx2")
-                && std::arch::is_x86_feature_detected!("fma")
+            #[cfg(target_arch = "x86_64")]
             {
-                // SAFETY: checked just above.
-                let wide = run(&|out| unsafe {
-                    stage_kernel_avx2(&input, k, &controls, &cols, 0, &next, out)
-                });
-                assert_eq!(wide, base, "AVX2");
+                if std::arch::is_x86_feature_detected!("avx512f")
+                    && std::arch::is_x86_feature_detected!("avx512vl")
+                {
+                    // SAFETY: checked just above.
+                    let auto = run(&|out| unsafe {
+                        stage_kernel_avx512_auto::<true>(
+                            input, k, &controls, &cols, start, &next, out,
+                        )
+                    });
+                    assert_eq!(auto, base, "{label}: AVX-512, compiled");
+                    if cols.resistive {
+                        // SAFETY: checked just above.
+                        let by_hand = run(&|out| unsafe {
+                            stage_kernel_avx512(input, k, &controls, &cols, start, &next, out)
+                        });
+                        assert_eq!(by_hand, base, "{label}: AVX-512, by hand");
+                    }
+                }
+                if std::arch::is_x86_feature_detected!("avx2")
+                    && std::arch::is_x86_feature_detected!("fma")
+                {
+                    // SAFETY: checked just above.
+                    let wide = run(&|out| unsafe {
+                        stage_kernel_avx2::<true>(input, k, &controls, &cols, start, &next, out)
+                    });
+                    assert_eq!(wide, base, "{label}: AVX2");
+                }
             }
         }
     }
