@@ -44,7 +44,7 @@
 //! misses the target window it re-solves with the final window shifted by the
 //! measured plant − embedded offset.
 
-use rayon::prelude::*;
+use crate::threads::Crew;
 use serde::Serialize;
 
 use super::{Observer, Plan, Problem, Strategy, StrategyError};
@@ -235,6 +235,56 @@ impl DpInput {
         }
         if self.soc_axis.windows(2).any(|w| w[1] <= w[0]) {
             return Err("soc_axis must increase strictly".into());
+        }
+        if let Some(i) = self.voc_v.iter().position(|v| !(v.is_finite() && *v > 0.0)) {
+            return Err(format!(
+                "voc_v[{i}] = {}: open-circuit voltages must be finite and > 0 V",
+                self.voc_v[i]
+            ));
+        }
+        for (name, r) in [
+            ("r_discharge_ohm", &self.r_discharge_ohm),
+            ("r_charge_ohm", &self.r_charge_ohm),
+        ] {
+            if let Some(i) = r.iter().position(|r| !(r.is_finite() && *r >= 0.0)) {
+                return Err(format!(
+                    "{name}[{i}] = {}: resistances must be finite and ≥ 0 Ω",
+                    r[i]
+                ));
+            }
+        }
+        if let Some(k) = self.dt_s.iter().position(|d| !(d.is_finite() && *d > 0.0)) {
+            return Err(format!(
+                "dt_s[{k}] = {}: steps must be finite and > 0 s",
+                self.dt_s[k]
+            ));
+        }
+        let u_of = |i: usize| (i / self.n_controls, i % self.n_controls);
+        if let Some(i) = self
+            .fuel_g_per_s
+            .iter()
+            .position(|f| !(f.is_nan() || (f.is_finite() && *f >= 0.0)))
+        {
+            let (k, u) = u_of(i);
+            return Err(format!(
+                "fuel_g_per_s[{k}, {u}] = {}: fuel rates must be finite and ≥ 0 g/s (NaN marks an infeasible control)",
+                self.fuel_g_per_s[i]
+            ));
+        }
+        if let Some(i) = (0..self.fuel_g_per_s.len())
+            .position(|i| !self.fuel_g_per_s[i].is_nan() && !self.battery_power_w[i].is_finite())
+        {
+            let (k, u) = u_of(i);
+            return Err(format!(
+                "battery_power_w[{k}, {u}] = {} for a feasible control (fuel {} g/s): powers must be finite",
+                self.battery_power_w[i], self.fuel_g_per_s[i]
+            ));
+        }
+        if !(self.current_max_discharge_a > 0.0 && self.current_max_charge_a > 0.0) {
+            return Err(format!(
+                "current limits must be > 0 A (∞ for none), found {} and {}",
+                self.current_max_discharge_a, self.current_max_charge_a
+            ));
         }
         if !(self.soc_min < self.soc_max && self.soc_final_min <= self.soc_final_max) {
             return Err("SOC window and final window must be ordered".into());
@@ -667,10 +717,13 @@ fn moves<'a>(
 /// 1e-17, under the 1e-12 window slack.
 const BISECTIONS: usize = 40;
 
-/// Grid points per parallel task of the stage kernel (criterion, p2 WLTC 3b:
-/// 64 → 0.75 s, 128 → 0.59 s, 256 → 0.52–0.57 s on 1 thread; 4 tasks for
-/// 1001 points keep 2 threads even).
-const KERNEL_CHUNK: usize = 256;
+/// Grid points per chunk of a stage: the grid split evenly over the threads
+/// (a multiple of 8, the AVX-512 width), at most 512 points so that a chunk's
+/// columns stay in L1. Criterion, p2 WLTC 3b on 2 threads with the crew:
+/// fixed 128 → 223 ms, 256 → 212 ms, 512 → 204 ms.
+fn kernel_chunk(m: usize, threads: usize) -> usize {
+    m.div_ceil(threads.max(1)).next_multiple_of(8).clamp(8, 512)
+}
 
 /// The grid and its battery values as columns, for the stage kernel.
 struct GridColumns {
@@ -1056,95 +1109,111 @@ fn solve_with(
     let mut stages: Vec<Stage> = Vec::with_capacity(n);
     let mut stages_on: Vec<Stage> = Vec::with_capacity(if two { n } else { 0 });
     let mut transitions = 0u64;
-    for k in (0..n).rev() {
-        let next_off = stages.last();
-        let next_on = if two { stages_on.last() } else { next_off };
-        let next_pair = next_off.zip(next_on);
-        let next = |running: bool| Next {
-            stages: next_pair,
-            running,
-        };
-        let reach = match next_off {
-            None => (
-                input.soc_final_min.max(input.soc_min),
-                input.soc_final_max.min(input.soc_max),
-            ),
-            Some(stage) => (stage.lo, stage.hi),
-        };
-        let grid = StageGrid::covering(input, k, m, reach);
-        let cols = if grid == window {
-            &window_columns
-        } else {
-            if refined.as_ref().is_none_or(|(g, _)| *g != grid) {
-                refined = Some((grid, grid.columns(input)));
-            }
-            &refined.as_ref().expect("just set").1
-        };
-        let plain_values = |running: bool| {
-            let mut values = vec![f64::INFINITY; m];
-            values
-                .par_iter_mut()
-                .zip(&cols.x)
-                .enumerate()
-                .for_each(|(i, (v, &x))| {
-                    let battery = [cols.v[i], cols.r_dis[i], cols.r_chg[i]];
-                    *v = best_move_with(input, k, x, &battery, next(running))
-                        .map_or(f64::INFINITY, |b| b.0);
-                });
-            values
-        };
-        let kernel_values = |runs: Option<bool>, stage: &Stage| {
-            // The controls with that engine state (all of them: `None`).
-            let controls: Vec<(f64, f64)> = (0..input.n_controls)
-                .filter(|&u| runs.is_none_or(|r| input.engine_runs(k, u) == r))
-                .filter_map(|u| input.entry(k, u))
-                .map(|(f, p)| (f * input.dt_s[k], p))
-                .collect();
-            let mut values = vec![f64::INFINITY; m];
-            values
-                .par_chunks_mut(KERNEL_CHUNK)
-                .enumerate()
-                .for_each(|(c, out)| {
-                    stage_kernel(input, k, &controls, cols, c * KERNEL_CHUNK, stage, out)
-                });
-            values
-        };
-        // The last step checks the final window itself.
-        let (values_off, values_on) = match next_pair.filter(|_| !plain) {
-            None if two => (plain_values(false), plain_values(true)),
-            None => (plain_values(false), Vec::new()),
-            Some((off, _)) if !two => (kernel_values(None, off), Vec::new()),
-            Some((off, on)) => {
-                // A: engine-off controls into the off stage; B: engine-on
-                // controls into the on stage. From an off engine B pays the
-                // start: J_off = min(A, B + start), J_on = min(A, B).
-                let a = kernel_values(Some(false), off);
-                let b = kernel_values(Some(true), on);
-                let start = input.engine_start_g;
-                let j_off = a.iter().zip(&b).map(|(&a, &b)| a.min(b + start)).collect();
-                let j_on = a.iter().zip(&b).map(|(&a, &b)| a.min(b)).collect();
-                (j_off, j_on)
-            }
-        };
-        transitions += (m * input.n_controls) as u64;
-        let (lo, hi) = interval(input, k, &cols.x, &values_off, next(true));
-        let cost = |x: f64, running: bool| {
-            best_move(input, k, x, next(running)).map_or(f64::INFINITY, |b| b.0)
-        };
-        let ends = |running: bool| {
-            if lo <= hi {
-                (cost(lo, running), cost(hi, running))
+    // Stages of one chunk are too short to share.
+    let chunk = kernel_chunk(m, rayon::current_num_threads());
+    Crew::with(m > chunk, |crew| {
+        for k in (0..n).rev() {
+            let next_off = stages.last();
+            let next_on = if two { stages_on.last() } else { next_off };
+            let next_pair = next_off.zip(next_on);
+            let next = |running: bool| Next {
+                stages: next_pair,
+                running,
+            };
+            let reach = match next_off {
+                None => (
+                    input.soc_final_min.max(input.soc_min),
+                    input.soc_final_max.min(input.soc_max),
+                ),
+                Some(stage) => (stage.lo, stage.hi),
+            };
+            let grid = StageGrid::covering(input, k, m, reach);
+            let cols = if grid == window {
+                &window_columns
             } else {
-                (f64::INFINITY, f64::INFINITY)
-            }
-        };
-        let (ends_off, ends_on) = (ends(false), two.then(|| ends(true)));
-        let stage_off = Stage::new(&cols.x, values_off, lo, hi, ends_off.0, ends_off.1);
-        let stage_on = ends_on.map(|(a, b)| Stage::new(&cols.x, values_on, lo, hi, a, b));
-        stages.push(stage_off);
-        stages_on.extend(stage_on);
-        observer.on_progress((n - k) as f64 / n as f64 * 0.95);
-    }
+                if refined.as_ref().is_none_or(|(g, _)| *g != grid) {
+                    refined = Some((grid, grid.columns(input)));
+                }
+                &refined.as_ref().expect("just set").1
+            };
+            let plain_values = |running: bool| {
+                let mut values = vec![f64::INFINITY; m];
+                crew.for_chunks_mut(&mut values, chunk, |start, out| {
+                    for (j, v) in out.iter_mut().enumerate() {
+                        let i = start + j;
+                        let battery = [cols.v[i], cols.r_dis[i], cols.r_chg[i]];
+                        *v = best_move_with(input, k, cols.x[i], &battery, next(running))
+                            .map_or(f64::INFINITY, |b| b.0);
+                    }
+                });
+                values
+            };
+            let kernel_values = |runs: Option<bool>, stage: &Stage| {
+                // The controls with that engine state (all of them: `None`).
+                let controls: Vec<(f64, f64)> = (0..input.n_controls)
+                    .filter(|&u| runs.is_none_or(|r| input.engine_runs(k, u) == r))
+                    .filter_map(|u| input.entry(k, u))
+                    .map(|(f, p)| (f * input.dt_s[k], p))
+                    .collect();
+                let mut values = vec![f64::INFINITY; m];
+                crew.for_chunks_mut(&mut values, chunk, |start, out| {
+                    stage_kernel(input, k, &controls, cols, start, stage, out)
+                });
+                values
+            };
+            // The last step checks the final window itself.
+            let (values_off, values_on) = match next_pair.filter(|_| !plain) {
+                None if two => (plain_values(false), plain_values(true)),
+                None => (plain_values(false), Vec::new()),
+                Some((off, _)) if !two => (kernel_values(None, off), Vec::new()),
+                Some((off, on)) => {
+                    // A: engine-off controls into the off stage; B: engine-on
+                    // controls into the on stage. From an off engine B pays the
+                    // start: J_off = min(A, B + start), J_on = min(A, B).
+                    let a = kernel_values(Some(false), off);
+                    let b = kernel_values(Some(true), on);
+                    let start = input.engine_start_g;
+                    let j_off = a.iter().zip(&b).map(|(&a, &b)| a.min(b + start)).collect();
+                    let j_on = a.iter().zip(&b).map(|(&a, &b)| a.min(b)).collect();
+                    (j_off, j_on)
+                }
+            };
+            transitions += (m * input.n_controls) as u64;
+            let (lo, hi) = interval(input, k, &cols.x, &values_off, next(true));
+            let cost = |x: f64, running: bool| {
+                best_move(input, k, x, next(running)).map_or(f64::INFINITY, |b| b.0)
+            };
+            // An end on a grid point (the whole window, mostly) has its value
+            // already: the kernel equals the plain recursion there, bit for bit.
+            let ends = |running: bool| {
+                let values = if running && two {
+                    &values_on
+                } else {
+                    &values_off
+                };
+                let at = |x: f64| {
+                    if x == cols.x[0] {
+                        values[0]
+                    } else if x == cols.x[m - 1] {
+                        values[m - 1]
+                    } else {
+                        cost(x, running)
+                    }
+                };
+                if lo <= hi {
+                    (at(lo), at(hi))
+                } else {
+                    (f64::INFINITY, f64::INFINITY)
+                }
+            };
+            let (ends_off, ends_on) = (ends(false), two.then(|| ends(true)));
+            let stage_off = Stage::new(&cols.x, values_off, lo, hi, ends_off.0, ends_off.1);
+            let stage_on = ends_on.map(|(a, b)| Stage::new(&cols.x, values_on, lo, hi, a, b));
+            stages.push(stage_off);
+            stages_on.extend(stage_on);
+            observer.on_progress((n - k) as f64 / n as f64 * 0.95);
+        }
+    });
     stages.reverse();
     stages_on.reverse();
     let initial = if two && input.engine_on_initial {
@@ -1961,13 +2030,15 @@ mod tests {
     }
 
     #[test]
-    fn results_are_bit_identical_for_one_and_two_threads() {
+    fn results_are_bit_identical_for_one_two_and_three_threads() {
         let input = p2_jn1015();
         let run = |threads: usize| {
             crate::threads::Threads::from_count(threads)
                 .install(|| solve(&input, 201, &mut super::super::Silent).unwrap())
         };
-        assert_eq!(run(1), run(2));
+        let one = run(1);
+        assert_eq!(one, run(2));
+        assert_eq!(one, run(3));
     }
 
     #[test]
@@ -1998,5 +2069,45 @@ mod tests {
             solve(&input, 61, &mut silent),
             Err(DpError::Unreachable { .. })
         ));
+    }
+
+    /// Bad battery tables, steps and stage tables are refused with the array,
+    /// the index and what was expected.
+    #[test]
+    fn bad_values_are_refused_by_name() {
+        type Edit = fn(&mut DpInput);
+        let cases: [(Edit, &str); 8] = [
+            (|i| i.voc_v[1] = f64::NAN, "voc_v[1] = NaN"),
+            (|i| i.voc_v[0] = 0.0, "voc_v[0] = 0"),
+            (|i| i.r_charge_ohm[1] = -0.1, "r_charge_ohm[1] = -0.1"),
+            (
+                |i| i.r_discharge_ohm[0] = f64::INFINITY,
+                "r_discharge_ohm[0] = inf",
+            ),
+            (|i| i.dt_s[3] = 0.0, "dt_s[3] = 0"),
+            (
+                |i| i.fuel_g_per_s[3 * 3 + 2] = -1.0,
+                "fuel_g_per_s[3, 2] = -1",
+            ),
+            (
+                |i| i.battery_power_w[4] = f64::NAN,
+                "battery_power_w[1, 1] = NaN",
+            ),
+            (
+                |i| i.current_max_charge_a = f64::NAN,
+                "current limits must be > 0 A",
+            ),
+        ];
+        for (edit, expected) in cases {
+            let mut input = tiny((0.4, 0.6));
+            edit(&mut input);
+            let message = input.validate().unwrap_err();
+            assert!(message.contains(expected), "{message:?} lacks {expected:?}");
+        }
+        // NaN fuel marks an infeasible control, whatever its power.
+        let mut input = tiny((0.4, 0.6));
+        input.fuel_g_per_s[4] = f64::NAN;
+        input.battery_power_w[4] = f64::NAN;
+        assert_eq!(input.validate(), Ok(()));
     }
 }
