@@ -30,11 +30,12 @@
 //! ṁ_f·Δt + J_{k+1}(x_{k+1}) at the actual, off-grid SOC.
 //!
 //! **Parallel and deterministic**: each stage is computed over the grid in
-//! parallel (rayon, in the caller's pool), every grid point independently;
-//! results do not depend on the thread count. Memory: the cost-to-go of every
-//! step, N·M f64 per engine state (1800 × 1001 × 8 B = 14 MiB for WLTC at
-//! 1001 points; 28 MiB with the engine state), kept in [`DpSolution`] for
-//! export.
+//! chunks by a [`Crew`] of the caller's rayon pool, every grid point
+//! independently; results do not depend on the thread count. The stage
+//! kernel (`stage_kernel`) is hand-written AVX-512 where the CPU has it.
+//! Memory: the cost-to-go of every step, N·M f64 per engine state
+//! (1800 × 1001 × 8 B = 14 MiB for WLTC at 1001 points; 28 MiB with the
+//! engine state), kept in [`DpSolution`] for export.
 //!
 //! **Refined stage grids, priced final SOC, engine state**: see
 //! `StageGrid`, [`TerminalSetting`] and [`DpInput::engine_start_g`]; the
@@ -1111,6 +1112,7 @@ fn solve_with(
     let mut transitions = 0u64;
     // Stages of one chunk are too short to share.
     let chunk = kernel_chunk(m, rayon::current_num_threads());
+    let mut controls: Vec<(f64, f64)> = Vec::with_capacity(input.n_controls);
     Crew::with(m > chunk, |crew| {
         for k in (0..n).rev() {
             let next_off = stages.last();
@@ -1148,33 +1150,46 @@ fn solve_with(
                 });
                 values
             };
-            let kernel_values = |runs: Option<bool>, stage: &Stage| {
-                // The controls with that engine state (all of them: `None`).
-                let controls: Vec<(f64, f64)> = (0..input.n_controls)
-                    .filter(|&u| runs.is_none_or(|r| input.engine_runs(k, u) == r))
-                    .filter_map(|u| input.entry(k, u))
-                    .map(|(f, p)| (f * input.dt_s[k], p))
-                    .collect();
-                let mut values = vec![f64::INFINITY; m];
-                crew.for_chunks_mut(&mut values, chunk, |start, out| {
-                    stage_kernel(input, k, &controls, cols, start, stage, out)
+            // J over the controls with engine state `runs` (all: `None`) into
+            // `values`; `controls` is the solve's buffer for them.
+            let kernel_values = |runs: Option<bool>,
+                                 stage: &Stage,
+                                 controls: &mut Vec<(f64, f64)>,
+                                 values: &mut [f64]| {
+                controls.clear();
+                controls.extend(
+                    (0..input.n_controls)
+                        .filter(|&u| runs.is_none_or(|r| input.engine_runs(k, u) == r))
+                        .filter_map(|u| input.entry(k, u))
+                        .map(|(f, p)| (f * input.dt_s[k], p)),
+                );
+                values.fill(f64::INFINITY);
+                let controls = &controls[..];
+                crew.for_chunks_mut(values, chunk, |start, out| {
+                    stage_kernel(input, k, controls, cols, start, stage, out)
                 });
-                values
             };
             // The last step checks the final window itself.
             let (values_off, values_on) = match next_pair.filter(|_| !plain) {
                 None if two => (plain_values(false), plain_values(true)),
                 None => (plain_values(false), Vec::new()),
-                Some((off, _)) if !two => (kernel_values(None, off), Vec::new()),
+                Some((off, _)) if !two => {
+                    // The stage's own storage: the only allocation of a step.
+                    let mut values = vec![0.0; m];
+                    kernel_values(None, off, &mut controls, &mut values);
+                    (values, Vec::new())
+                }
                 Some((off, on)) => {
                     // A: engine-off controls into the off stage; B: engine-on
                     // controls into the on stage. From an off engine B pays the
                     // start: J_off = min(A, B + start), J_on = min(A, B).
-                    let a = kernel_values(Some(false), off);
-                    let b = kernel_values(Some(true), on);
+                    let (mut j_off, mut j_on) = (vec![0.0; m], vec![0.0; m]);
+                    kernel_values(Some(false), off, &mut controls, &mut j_off);
+                    kernel_values(Some(true), on, &mut controls, &mut j_on);
                     let start = input.engine_start_g;
-                    let j_off = a.iter().zip(&b).map(|(&a, &b)| a.min(b + start)).collect();
-                    let j_on = a.iter().zip(&b).map(|(&a, &b)| a.min(b)).collect();
+                    for (a, b) in j_off.iter_mut().zip(j_on.iter_mut()) {
+                        (*a, *b) = (a.min(*b + start), a.min(*b));
+                    }
                     (j_off, j_on)
                 }
             };
