@@ -43,7 +43,7 @@ enum Command {
         /// A built-in cycle name or a path to a CSV file.
         #[arg(long)]
         cycle: String,
-        /// A strategy preset (ool, ecms, aecms, pmp, dp) or a path to a TOML file;
+        /// A strategy preset (ool, ecms, aecms, pmp, dp, convex) or a path to a TOML file;
         /// vehicles without a battery use gear_only.
         #[arg(long, default_value = "ecms")]
         strategy: String,

@@ -23,6 +23,9 @@ const GRID_ERROR: f64 = 0.002;
 /// PMP on series/jn1015, 0.006 % below DP.
 const OPTIMUM_ALLOWANCE: f64 = 0.0005;
 
+/// ECMS and PMP at most this fraction above DP (issue 6).
+const ECMS_GAP: f64 = 0.02;
+
 #[test]
 fn dp_is_at_or_below_every_other_strategy_and_charge_sustaining() {
     let others: Vec<Box<dyn Strategy>> = ["ool", "ecms", "aecms", "pmp"]
@@ -56,6 +59,15 @@ fn dp_is_at_or_below_every_other_strategy_and_charge_sustaining() {
                 "{vehicle}/{cycle}: DP {dp_fuel:.2} g above {} {fuel:.2} g",
                 other.name()
             );
+            // Issue 6: ECMS with its searched factor, and PMP, within 2 % of
+            // the optimum (measured: ECMS 0.29–1.23 %, PMP −0.01…+0.16 %).
+            if matches!(other.name(), "ecms" | "pmp") {
+                assert!(
+                    fuel <= dp_fuel * (1.0 + ECMS_GAP),
+                    "{vehicle}/{cycle}: {} {fuel:.2} g more than 2 % above DP {dp_fuel:.2} g",
+                    other.name()
+                );
+            }
         }
     }
 }

@@ -48,7 +48,12 @@ fn ecms_instant_minimum_equals_brute_force_at_sampled_steps() {
                 if let Some((f, pb)) = p.table.get(k, v)
                     && p.next_soc(k, soc, pb).is_some()
                 {
-                    let cost = f + s * pb / lhv;
+                    // The electrochemical power V_oc·I, from the pack itself.
+                    let pack = &p.vehicle.battery.as_ref().unwrap().pack;
+                    let p_ech =
+                        pack.open_circuit_v(soc).unwrap() * pack.current_a(soc, pb).unwrap();
+                    assert!(p_ech >= pb - 1e-9, "V_oc·I ≥ P (loss ≥ 0)");
+                    let cost = f + s * p_ech / lhv;
                     if cost < best.0 {
                         best = (cost, v);
                     }

@@ -1,10 +1,16 @@
 //! ECMS and adaptive ECMS.
 //!
 //! At each step the control of least equivalent fuel rate
-//! ṁ_eq = ṁ_f + s·P_batt/H_l is chosen among those the stage table marks
+//! ṁ_eq = ṁ_f + s·P_ech/H_l is chosen among those the stage table marks
 //! feasible and whose battery step (zero-RC model at the current SOC) stays
 //! within the limits and the SOC window; optionally with separate factors for
 //! discharging and charging, and a linear SOC penalty s·(1 + w·(SOC_t − SOC)/(ΔSOC/2)).
+//! P_ech = V_oc·I is the battery's electrochemical power, the power the SOC
+//! equation sees (dSOC/dt = −I/Q, (2.33)): with it a constant s is PMP with a
+//! constant costate (Onori, Serrao, Rizzoni 2016, ch. 4–5), and the battery's
+//! R_0·I² loss is priced. Pricing the terminal power instead made ECMS blind
+//! to that loss: 1.2–8.8 % above DP (prius worst) against 0.3–1.2 % with
+//! P_ech (the issue 6 note has the table).
 //!
 //! **Equivalence-factor search.** The final SOC of the plant replay rises
 //! with s (dearer electricity, more charging). A bracketing root search —
@@ -115,11 +121,11 @@ pub(crate) fn best_control(
             continue;
         };
         *evaluations += 1;
-        let Some(next) = problem.next_soc(k, soc, p) else {
+        let Some((next, p_ech)) = problem.next_soc_ech(k, soc, p) else {
             continue;
         };
         let s = if p >= 0.0 { s_discharge } else { s_charge };
-        let cost = fuel + s * p / lhv;
+        let cost = fuel + s * p_ech / lhv;
         if best.is_none_or(|b| cost < b.0) {
             best = Some((cost, u, next));
         }

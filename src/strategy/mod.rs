@@ -185,6 +185,21 @@ impl Problem {
             .map_or(42_700.0, |e| e.fuel.lhv_j_per_g)
     }
 
+    /// [`Self::next_soc`] and the battery's electrochemical power V_oc·I \[W\]
+    /// at terminal power `p` (P plus the R_0·I² loss when discharging, minus
+    /// it when charging; `p` itself without a battery).
+    pub fn next_soc_ech(&self, k: usize, soc: f64, p: f64) -> Option<(f64, f64)> {
+        match &self.vehicle.battery {
+            None => Some((soc, p)),
+            Some(b) => {
+                let step = b.pack.step_rint(soc, p, self.table.dt_s[k]).ok()?;
+                let next = step.soc_next;
+                (next >= b.soc_min - 1e-12 && next <= b.soc_max + 1e-12)
+                    .then_some((next, step.open_circuit_v * step.current_a))
+            }
+        }
+    }
+
     /// The embedded battery step (zero-RC model, limits, window) from `soc`
     /// with power `p` over step k: the next SOC, or `None` if infeasible.
     #[inline]
