@@ -758,6 +758,19 @@ impl GridColumns {
     }
 }
 
+/// One call of the stage kernel: step k's feasible controls (stage cost
+/// ṁ_f·Δt \[g\], battery power \[W\]), the grid's columns from point
+/// `start` on, and the next stage's cost-to-go.
+#[derive(Clone, Copy)]
+struct KernelJob<'a> {
+    input: &'a DpInput,
+    k: usize,
+    controls: &'a [(f64, f64)],
+    cols: &'a GridColumns,
+    start: usize,
+    next: &'a Stage,
+}
+
 /// J_k on the grid points `start..start + out.len()`: the same value as
 /// [`best_move_with`] at every point, bit for bit, computed control-outer /
 /// SOC-inner with the per-control constants hoisted and the interpolation of
@@ -769,17 +782,8 @@ impl GridColumns {
 /// CPU has is chosen at run time. The same IEEE operations in the same order
 /// in every variant (Rust never contracts a·b + c into an FMA), so the
 /// variants agree bit for bit.
-#[allow(clippy::too_many_arguments)]
-fn stage_kernel(
-    input: &DpInput,
-    k: usize,
-    controls: &[(f64, f64)],
-    cols: &GridColumns,
-    start: usize,
-    next: &Stage,
-    out: &mut [f64],
-) {
-    let resistive = cols.resistive;
+fn stage_kernel(job: &KernelJob, out: &mut [f64]) {
+    let resistive = job.cols.resistive;
     #[cfg(target_arch = "x86_64")]
     {
         if std::arch::is_x86_feature_detected!("avx512f")
@@ -788,9 +792,9 @@ fn stage_kernel(
             // SAFETY: the CPU has AVX-512F and VL (checked just above).
             unsafe {
                 if resistive {
-                    stage_kernel_avx512(input, k, controls, cols, start, next, out)
+                    stage_kernel_avx512(job, out)
                 } else {
-                    stage_kernel_avx512_auto::<true>(input, k, controls, cols, start, next, out)
+                    stage_kernel_avx512_auto::<true>(job, out)
                 }
             }
             return;
@@ -800,51 +804,33 @@ fn stage_kernel(
             // SAFETY: the CPU has AVX2 and FMA (checked just above).
             unsafe {
                 if resistive {
-                    stage_kernel_avx2::<false>(input, k, controls, cols, start, next, out)
+                    stage_kernel_avx2::<false>(job, out)
                 } else {
-                    stage_kernel_avx2::<true>(input, k, controls, cols, start, next, out)
+                    stage_kernel_avx2::<true>(job, out)
                 }
             }
             return;
         }
     }
     if resistive {
-        stage_kernel_body::<false>(input, k, controls, cols, start, next, out)
+        stage_kernel_body::<false>(job, out)
     } else {
-        stage_kernel_body::<true>(input, k, controls, cols, start, next, out)
+        stage_kernel_body::<true>(job, out)
     }
 }
 
 /// [`stage_kernel_body`] compiled for AVX-512 (auto-vectorised).
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx512vl,avx2,fma")]
-#[allow(clippy::too_many_arguments)]
-fn stage_kernel_avx512_auto<const IDEAL: bool>(
-    input: &DpInput,
-    k: usize,
-    controls: &[(f64, f64)],
-    cols: &GridColumns,
-    start: usize,
-    next: &Stage,
-    out: &mut [f64],
-) {
-    stage_kernel_body::<IDEAL>(input, k, controls, cols, start, next, out)
+fn stage_kernel_avx512_auto<const IDEAL: bool>(job: &KernelJob, out: &mut [f64]) {
+    stage_kernel_body::<IDEAL>(job, out)
 }
 
 /// [`stage_kernel_body`] compiled for AVX2 + FMA.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2,fma")]
-#[allow(clippy::too_many_arguments)]
-fn stage_kernel_avx2<const IDEAL: bool>(
-    input: &DpInput,
-    k: usize,
-    controls: &[(f64, f64)],
-    cols: &GridColumns,
-    start: usize,
-    next: &Stage,
-    out: &mut [f64],
-) {
-    stage_kernel_body::<IDEAL>(input, k, controls, cols, start, next, out)
+fn stage_kernel_avx2<const IDEAL: bool>(job: &KernelJob, out: &mut [f64]) {
+    stage_kernel_body::<IDEAL>(job, out)
 }
 
 /// The per-stage constants of the kernel.
@@ -871,37 +857,25 @@ impl KernelConstants {
     }
 }
 
-/// The stage kernel's arithmetic, inlined into each ISA variant, on grid
-/// points `start + from..start + out.len()`. `IDEAL`: some resistance is
+/// The stage kernel's arithmetic, inlined into each ISA variant. `IDEAL`: some resistance is
 /// below [`R_IDEAL_OHM`], so each current takes [`battery_current`]'s
 /// branch; otherwise its first.
 #[inline(always)]
-#[allow(clippy::too_many_arguments)]
-fn stage_kernel_body<const IDEAL: bool>(
-    input: &DpInput,
-    k: usize,
-    controls: &[(f64, f64)],
-    cols: &GridColumns,
-    start: usize,
-    next: &Stage,
-    out: &mut [f64],
-) {
-    stage_kernel_span::<IDEAL>(input, k, controls, cols, start, next, out, 0)
+fn stage_kernel_body<const IDEAL: bool>(job: &KernelJob, out: &mut [f64]) {
+    stage_kernel_span::<IDEAL>(job, out, 0)
 }
 
 /// [`stage_kernel_body`] on `out[from..]` only.
 #[inline(always)]
-#[allow(clippy::too_many_arguments)]
-fn stage_kernel_span<const IDEAL: bool>(
-    input: &DpInput,
-    k: usize,
-    controls: &[(f64, f64)],
-    cols: &GridColumns,
-    start: usize,
-    next: &Stage,
-    out: &mut [f64],
-    from: usize,
-) {
+fn stage_kernel_span<const IDEAL: bool>(job: &KernelJob, out: &mut [f64], from: usize) {
+    let KernelJob {
+        input,
+        k,
+        controls,
+        cols,
+        start,
+        next,
+    } = *job;
     let end = start + out.len();
     let (xs, vs) = (&cols.x[start..end], &cols.v[start..end]);
     let KernelConstants {
@@ -978,17 +952,16 @@ fn stage_kernel_span<const IDEAL: bool>(
 /// [`stage_kernel_span`].
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx512f,avx512vl,avx2,fma")]
-#[allow(clippy::too_many_arguments)]
-fn stage_kernel_avx512(
-    input: &DpInput,
-    k: usize,
-    controls: &[(f64, f64)],
-    cols: &GridColumns,
-    start: usize,
-    next: &Stage,
-    out: &mut [f64],
-) {
+fn stage_kernel_avx512(job: &KernelJob, out: &mut [f64]) {
     use std::arch::x86_64::*;
+    let KernelJob {
+        input,
+        k,
+        controls,
+        cols,
+        start,
+        next,
+    } = *job;
     debug_assert!(cols.resistive);
     let n = out.len();
     let end = start + n;
@@ -1072,7 +1045,7 @@ fn stage_kernel_avx512(
             }
         }
     }
-    stage_kernel_span::<false>(input, k, controls, cols, start, next, out, full);
+    stage_kernel_span::<false>(job, out, full);
 }
 
 /// Solves the DP on `soc_points` grid points in the current rayon pool.
@@ -1166,7 +1139,15 @@ fn solve_with(
                 values.fill(f64::INFINITY);
                 let controls = &controls[..];
                 crew.for_chunks_mut(values, chunk, |start, out| {
-                    stage_kernel(input, k, controls, cols, start, stage, out)
+                    let job = KernelJob {
+                        input,
+                        k,
+                        controls,
+                        cols,
+                        start,
+                        next: stage,
+                    };
+                    stage_kernel(&job, out)
                 });
             };
             // The last step checks the final window itself.
@@ -1981,9 +1962,15 @@ mod tests {
                 out.iter().map(|v| v.to_bits()).collect::<Vec<u64>>()
             };
             let start = 2;
-            let base = run(&|out| {
-                stage_kernel_body::<true>(input, k, &controls, &cols, start, &next, out)
-            });
+            let job = KernelJob {
+                input,
+                k,
+                controls: &controls,
+                cols: &cols,
+                start,
+                next: &next,
+            };
+            let base = run(&|out| stage_kernel_body::<true>(&job, out));
             let finite = base
                 .iter()
                 .filter(|&&b| f64::from_bits(b).is_finite())
@@ -2002,13 +1989,10 @@ mod tests {
                 .map(f64::to_bits)
                 .collect();
             assert_eq!(plain, base, "{label}: plain recursion");
-            let dispatched =
-                run(&|out| stage_kernel(input, k, &controls, &cols, start, &next, out));
+            let dispatched = run(&|out| stage_kernel(&job, out));
             assert_eq!(dispatched, base, "{label}: dispatched");
             if cols.resistive {
-                let fast = run(&|out| {
-                    stage_kernel_body::<false>(input, k, &controls, &cols, start, &next, out)
-                });
+                let fast = run(&|out| stage_kernel_body::<false>(&job, out));
                 assert_eq!(fast, base, "{label}: resistive body");
             }
             #[cfg(target_arch = "x86_64")]
@@ -2017,17 +2001,11 @@ mod tests {
                     && std::arch::is_x86_feature_detected!("avx512vl")
                 {
                     // SAFETY: checked just above.
-                    let auto = run(&|out| unsafe {
-                        stage_kernel_avx512_auto::<true>(
-                            input, k, &controls, &cols, start, &next, out,
-                        )
-                    });
+                    let auto = run(&|out| unsafe { stage_kernel_avx512_auto::<true>(&job, out) });
                     assert_eq!(auto, base, "{label}: AVX-512, compiled");
                     if cols.resistive {
                         // SAFETY: checked just above.
-                        let by_hand = run(&|out| unsafe {
-                            stage_kernel_avx512(input, k, &controls, &cols, start, &next, out)
-                        });
+                        let by_hand = run(&|out| unsafe { stage_kernel_avx512(&job, out) });
                         assert_eq!(by_hand, base, "{label}: AVX-512, by hand");
                     }
                 }
@@ -2035,9 +2013,7 @@ mod tests {
                     && std::arch::is_x86_feature_detected!("fma")
                 {
                     // SAFETY: checked just above.
-                    let wide = run(&|out| unsafe {
-                        stage_kernel_avx2::<true>(input, k, &controls, &cols, start, &next, out)
-                    });
+                    let wide = run(&|out| unsafe { stage_kernel_avx2::<true>(&job, out) });
                     assert_eq!(wide, base, "{label}: AVX2");
                 }
             }
