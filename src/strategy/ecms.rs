@@ -388,10 +388,21 @@ pub(crate) fn illinois(
             }
         }
     }
+    // A side whose plan left the SOC window carries the sentinel of `eval`.
+    let side = |g: f64| {
+        if g + target <= -1.0 {
+            "a plan that leaves the SOC window below".to_string()
+        } else if g + target >= 2.0 {
+            "a plan that leaves the SOC window above".to_string()
+        } else {
+            format!("{g:+.5}")
+        }
+    };
     Err(StrategyError::Search(format!(
         "no {what} in the bracket reaches the target SOC {target:.4} within {tol}: the final SOC jumps across it near \
-         {what} = {lo:.6} (from {:+.5} to {:+.5}), and neither time-sharing the two sides nor mixing their decisions closes the gap",
-        true_lo, true_hi
+         {what} = {lo:.6} (from {} to {}), and neither time-sharing the two sides nor mixing their decisions closes the gap",
+        side(true_lo),
+        side(true_hi)
     )))
 }
 
