@@ -3,25 +3,15 @@
 //! for 1 and 2 threads), the gap to DP and the savings against the
 //! conventional baseline, and the exporters as pure functions.
 
-use assert_cmd::Command;
+mod common;
+
+use common::{hevopt, json_of};
 use hevopt::benchmark::{self, Row, RowStatus};
 use serde_json::Value;
 
-fn hevopt() -> Command {
-    Command::cargo_bin("hevopt").unwrap()
-}
-
 /// Runs `hevopt bench --quiet --format json` with `args` and returns the rows.
 fn bench_rows(args: &[&str]) -> Vec<Value> {
-    let out = hevopt()
-        .args(["bench", "--quiet", "--format", "json"])
-        .args(args)
-        .assert()
-        .success()
-        .get_output()
-        .stdout
-        .clone();
-    let doc: Value = serde_json::from_slice(&out).unwrap();
+    let doc = json_of(["bench", "--quiet", "--format", "json"].iter().chain(args));
     assert_eq!(doc["schema_version"], 1);
     doc["rows"].as_array().unwrap().clone()
 }

@@ -1,25 +1,12 @@
 //! The command line, end to end: output checked against an independent
 //! computation, and bad input giving exit code 2 with a located message.
 
-use assert_cmd::Command;
+mod common;
+
+use common::{hevopt, json_of};
 use hevopt::cycle::{BUILTIN_NAMES, DriveCycle};
 use predicates::prelude::*;
 use serde_json::Value;
-
-fn hevopt() -> Command {
-    Command::cargo_bin("hevopt").unwrap()
-}
-
-fn json_of(args: &[&str]) -> Value {
-    let out = hevopt()
-        .args(args)
-        .assert()
-        .success()
-        .get_output()
-        .stdout
-        .clone();
-    serde_json::from_slice(&out).unwrap()
-}
 
 /// The formulas of the issue, written again from scratch: step averages,
 /// "+" for a ≥ 0, "−" for a < 0, flat road, physical road load.
@@ -77,7 +64,7 @@ fn independent_energies(t: &[f64], v: &[f64], veh: &Value) -> [(&'static str, f6
 fn cycle_json_matches_an_independent_computation_for_every_builtin_and_preset() {
     for cycle in BUILTIN_NAMES {
         for vehicle in ["compact", "fullsize", "suv"] {
-            let doc = json_of(&["cycle", cycle, "--vehicle", vehicle, "--json"]);
+            let doc = json_of(["cycle", cycle, "--vehicle", vehicle, "--json"]);
             assert_eq!(doc["schema_version"], 1);
             let c = DriveCycle::builtin(cycle).unwrap();
             for (key, expected) in independent_energies(c.time_s(), c.speed_mps(), &doc["vehicle"])
@@ -96,7 +83,7 @@ fn cycle_json_matches_an_independent_computation_for_every_builtin_and_preset() 
 
 #[test]
 fn udds_json_has_the_published_duration_and_distance() {
-    let doc = json_of(&["cycle", "udds", "--json"]);
+    let doc = json_of(["cycle", "udds", "--json"]);
     assert_eq!(doc["cycle"]["name"], "udds");
     assert_eq!(doc["cycle"]["duration_s"], 1369.0);
     let d = doc["cycle"]["distance_m"].as_f64().unwrap();
@@ -120,7 +107,7 @@ fn user_csv_with_grade_and_coastdown_vehicle() {
          [road_load]\ntarget_a_lbf = 40.0\ntarget_b_lbf_per_mph = 0.2\ntarget_c_lbf_per_mph2 = 0.03\n",
     )
     .unwrap();
-    let doc = json_of(&[
+    let doc = json_of([
         "cycle",
         csv.to_str().unwrap(),
         "--vehicle",

@@ -4,7 +4,7 @@
 
 mod common;
 
-use common::problem;
+use common::{hevopt, json_of, problem};
 use hevopt::strategy::convex::{Convex, ConvexParams, ModeSource};
 use hevopt::strategy::dp::{Dp, DpParams};
 use hevopt::strategy::{self, Silent, check_charge_sustaining};
@@ -93,24 +93,16 @@ fn convex_is_within_one_percent_of_dp_on_p2_and_series() {
 
 #[test]
 fn convex_runs_from_the_cli_with_its_facts_in_the_json() {
-    let out = assert_cmd::Command::cargo_bin("hevopt")
-        .unwrap()
-        .args([
-            "run",
-            "--vehicle",
-            "p2",
-            "--cycle",
-            "jn1015",
-            "--strategy",
-            "convex",
-            "--json",
-        ])
-        .assert()
-        .success()
-        .get_output()
-        .stdout
-        .clone();
-    let doc: serde_json::Value = serde_json::from_slice(&out).unwrap();
+    let doc = json_of([
+        "run",
+        "--vehicle",
+        "p2",
+        "--cycle",
+        "jn1015",
+        "--strategy",
+        "convex",
+        "--json",
+    ]);
     assert_eq!(doc["strategy"], "convex");
     assert_eq!(doc["charge_sustaining"], true);
     let c = &doc["convex"];
@@ -207,28 +199,19 @@ fn battery_sizing_is_optimal_and_follows_the_battery_price() {
 
 #[test]
 fn size_runs_from_the_cli_and_rejects_bad_costs() {
-    let out = assert_cmd::Command::cargo_bin("hevopt")
-        .unwrap()
-        .args([
-            "size",
-            "--vehicle",
-            "p2",
-            "--cycle",
-            "jn1015",
-            "--battery-cost",
-            "300",
-            "--json",
-        ])
-        .assert()
-        .success()
-        .get_output()
-        .stdout
-        .clone();
-    let doc: serde_json::Value = serde_json::from_slice(&out).unwrap();
+    let doc = json_of([
+        "size",
+        "--vehicle",
+        "p2",
+        "--cycle",
+        "jn1015",
+        "--battery-cost",
+        "300",
+        "--json",
+    ]);
     assert!(doc["sizing"]["capacity_kwh"].as_f64().unwrap() > 0.0);
     assert_eq!(doc["sizing"]["costs"]["fuel_eur_per_l"], 1.8);
-    assert_cmd::Command::cargo_bin("hevopt")
-        .unwrap()
+    hevopt()
         .args([
             "size",
             "--vehicle",

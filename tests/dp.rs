@@ -3,7 +3,7 @@
 
 mod common;
 
-use common::{feasible_hybrid_problems, problem};
+use common::{feasible_hybrid_problems, hevopt, json_of, problem};
 use hevopt::strategy::dp::{Dp, DpParams};
 use hevopt::strategy::{self, Silent, Strategy, check_charge_sustaining};
 
@@ -92,26 +92,18 @@ fn grid_convergence_1001_vs_2001_points() {
 #[test]
 fn run_dp_gives_the_same_bits_on_one_and_two_threads() {
     let fuel = |threads: &str| {
-        let out = assert_cmd::Command::cargo_bin("hevopt")
-            .unwrap()
-            .args([
-                "run",
-                "--vehicle",
-                "p2",
-                "--cycle",
-                "jn1015",
-                "--strategy",
-                "dp",
-                "--threads",
-                threads,
-                "--json",
-            ])
-            .assert()
-            .success()
-            .get_output()
-            .stdout
-            .clone();
-        let doc: serde_json::Value = serde_json::from_slice(&out).unwrap();
+        let doc = json_of([
+            "run",
+            "--vehicle",
+            "p2",
+            "--cycle",
+            "jn1015",
+            "--strategy",
+            "dp",
+            "--threads",
+            threads,
+            "--json",
+        ]);
         (doc["fuel_g"].as_f64().unwrap(), doc["soc_final"].clone())
     };
     let (one, two) = (fuel("1"), fuel("2"));
@@ -125,8 +117,7 @@ fn run_dp_gives_the_same_bits_on_one_and_two_threads() {
 fn an_exported_problem_solved_from_its_file_gives_the_direct_optimum() {
     let dir = tempfile::tempdir().unwrap();
     let file = dir.path().join("p2_jn1015.npz");
-    assert_cmd::Command::cargo_bin("hevopt")
-        .unwrap()
+    hevopt()
         .args([
             "problem",
             "export",
@@ -139,16 +130,14 @@ fn an_exported_problem_solved_from_its_file_gives_the_direct_optimum() {
         .arg(&file)
         .assert()
         .success();
-    let out = assert_cmd::Command::cargo_bin("hevopt")
-        .unwrap()
-        .args(["dp", "--soc-points", "301", "--json", "--problem"])
-        .arg(&file)
-        .assert()
-        .success()
-        .get_output()
-        .stdout
-        .clone();
-    let from_file: serde_json::Value = serde_json::from_slice(&out).unwrap();
+    let from_file = json_of([
+        "dp",
+        "--soc-points",
+        "301",
+        "--json",
+        "--problem",
+        file.to_str().unwrap(),
+    ]);
     let problem = problem("p2", "jn1015").unwrap();
     let input = hevopt::strategy::dp::DpInput::from_problem(&problem).unwrap();
     let direct = hevopt::strategy::dp::solve(&input, 301, &mut hevopt::strategy::Silent).unwrap();
@@ -174,18 +163,16 @@ fn the_cost_to_go_map_and_policy_are_exported() {
     let p = problem("p2", "jn1015").unwrap();
     let input = hevopt::strategy::dp::DpInput::from_problem(&p).unwrap();
     hevopt::strategy::npz::write(&input, &problem_file).unwrap();
-    let out = assert_cmd::Command::cargo_bin("hevopt")
-        .unwrap()
-        .args(["dp", "--soc-points", "301", "--json", "--problem"])
-        .arg(&problem_file)
-        .arg("--cost-to-go")
-        .arg(&map_file)
-        .assert()
-        .success()
-        .get_output()
-        .stdout
-        .clone();
-    let doc: serde_json::Value = serde_json::from_slice(&out).unwrap();
+    let doc = json_of([
+        "dp",
+        "--soc-points",
+        "301",
+        "--json",
+        "--problem",
+        problem_file.to_str().unwrap(),
+        "--cost-to-go",
+        map_file.to_str().unwrap(),
+    ]);
     let mut npz = NpzReader::new(std::fs::File::open(&map_file).unwrap()).unwrap();
     let grid: Array1<f64> = npz.by_name("soc_grid").unwrap();
     let cost: Array2<f64> = npz.by_name("cost_to_go_g").unwrap();

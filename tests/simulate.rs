@@ -1,6 +1,9 @@
 //! Forward and backward-forward simulation, the acceleration test, and `hevopt simulate`.
 
-use assert_cmd::Command;
+mod common;
+
+use common::{hevopt, json_of};
+
 use hevopt::cycle::DriveCycle;
 use hevopt::powertrain;
 use hevopt::sim::{self, SimulationMode, forward};
@@ -86,24 +89,16 @@ fn acceleration_is_plausible() {
 #[test]
 fn simulate_cli_json_and_trajectory() {
     let dir = tempfile::tempdir().unwrap();
-    let out = Command::cargo_bin("hevopt")
-        .unwrap()
-        .args([
-            "simulate",
-            "--vehicle",
-            "p2",
-            "--cycle",
-            "jn1015",
-            "--json",
-            "--out",
-            dir.path().to_str().unwrap(),
-        ])
-        .assert()
-        .success()
-        .get_output()
-        .stdout
-        .clone();
-    let doc: serde_json::Value = serde_json::from_slice(&out).unwrap();
+    let doc = json_of([
+        "simulate",
+        "--vehicle",
+        "p2",
+        "--cycle",
+        "jn1015",
+        "--json",
+        "--out",
+        dir.path().to_str().unwrap(),
+    ]);
     for key in [
         "fuel_g",
         "fuel_l_per_100km",
@@ -122,8 +117,7 @@ fn simulate_cli_json_and_trajectory() {
     let csv = std::fs::read_to_string(dir.path().join("p2_jn1015_backward.csv")).unwrap();
     assert_eq!(csv.lines().count(), 661, "header + 660 steps");
     assert!(csv.starts_with("time_s,dt_s,speed_mps"));
-    Command::cargo_bin("hevopt")
-        .unwrap()
+    hevopt()
         .args(["simulate", "--vehicle", "conventional", "--cycle", "us06"])
         .assert()
         .code(2)
@@ -131,14 +125,12 @@ fn simulate_cli_json_and_trajectory() {
             predicate::str::contains("cannot follow us06")
                 .and(predicate::str::contains("t = 299 s")),
         );
-    Command::cargo_bin("hevopt")
-        .unwrap()
+    hevopt()
         .args(["simulate", "--vehicle", "compact", "--cycle", "udds"])
         .assert()
         .code(2)
         .stderr(predicate::str::contains("no powertrain"));
-    Command::cargo_bin("hevopt")
-        .unwrap()
+    hevopt()
         .args(["accel", "--vehicle", "prius"])
         .assert()
         .success()

@@ -3,8 +3,7 @@
 
 mod common;
 
-use assert_cmd::Command;
-use common::{feasible_hybrid_problems, problem};
+use common::{feasible_hybrid_problems, hevopt, json_of, problem};
 use hevopt::strategy::ecms::{EcmsParams, plan_fixed};
 use hevopt::strategy::{self, Silent, check_charge_sustaining};
 use predicates::prelude::*;
@@ -161,24 +160,16 @@ fn bad_strategy_presets_are_rejected_clearly() {
 
 #[test]
 fn run_cli_json_keys() {
-    let out = Command::cargo_bin("hevopt")
-        .unwrap()
-        .args([
-            "run",
-            "--vehicle",
-            "p2",
-            "--cycle",
-            "jn1015",
-            "--strategy",
-            "ecms",
-            "--json",
-        ])
-        .assert()
-        .success()
-        .get_output()
-        .stdout
-        .clone();
-    let doc: serde_json::Value = serde_json::from_slice(&out).unwrap();
+    let doc = json_of([
+        "run",
+        "--vehicle",
+        "p2",
+        "--cycle",
+        "jn1015",
+        "--strategy",
+        "ecms",
+        "--json",
+    ]);
     for key in [
         "schema_version",
         "vehicle",
@@ -203,14 +194,12 @@ fn run_cli_json_keys() {
         assert!(doc.get(key).is_some(), "{key}");
     }
     assert_eq!(doc["charge_sustaining"], true);
-    Command::cargo_bin("hevopt")
-        .unwrap()
+    hevopt()
         .args(["run", "--vehicle", "conventional", "--cycle", "udds"])
         .assert()
         .success()
         .stdout(predicate::str::contains("gear_only"));
-    Command::cargo_bin("hevopt")
-        .unwrap()
+    hevopt()
         .args([
             "run",
             "--vehicle",

@@ -1,11 +1,9 @@
 //! `hevopt vehicles`, `hevopt vehicle show|export`, and bad vehicle files through the CLI.
 
-use assert_cmd::Command;
-use predicates::prelude::*;
+mod common;
 
-fn hevopt() -> Command {
-    Command::cargo_bin("hevopt").unwrap()
-}
+use common::{hevopt, json_of};
+use predicates::prelude::*;
 
 #[test]
 fn list_show_and_json() {
@@ -23,14 +21,7 @@ fn list_show_and_json() {
             predicate::str::contains("Planetary: 30/78")
                 .and(predicate::str::contains("peak efficiency 0.400")),
         );
-    let out = hevopt()
-        .args(["vehicle", "show", "p2", "--json"])
-        .assert()
-        .success()
-        .get_output()
-        .stdout
-        .clone();
-    let doc: serde_json::Value = serde_json::from_slice(&out).unwrap();
+    let doc = json_of(["vehicle", "show", "p2", "--json"]);
     assert_eq!(doc["schema_version"], 1);
     assert_eq!(doc["vehicle"]["architecture"], "parallel_p2");
     assert_eq!(doc["vehicle"]["battery"]["pack"]["cells_in_series"], 64);

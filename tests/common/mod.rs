@@ -1,5 +1,9 @@
-//! Shared by the integration tests.
+//! Shared by the integration tests (not every test file uses every item).
+#![allow(dead_code)]
 
+use std::ffi::OsStr;
+
+use assert_cmd::Command;
 use hevopt::cycle::DriveCycle;
 use hevopt::strategy::{Problem, ProblemError, ProblemOptions};
 use hevopt::vehicle::Vehicle;
@@ -15,7 +19,6 @@ pub fn problem(vehicle: &str, cycle: &str) -> Result<Problem, ProblemError> {
 
 /// Every hybrid preset × standard cycle it can follow (the prius cannot
 /// follow US06: README "cannot follow"), with its problem.
-#[allow(dead_code)] // not every test file uses it
 pub fn feasible_hybrid_problems() -> Vec<(&'static str, &'static str, Problem)> {
     let mut out = Vec::new();
     for vehicle in hevopt::vehicle::HYBRID_PRESETS {
@@ -29,4 +32,21 @@ pub fn feasible_hybrid_problems() -> Vec<(&'static str, &'static str, Problem)> 
         }
     }
     out
+}
+
+/// The `hevopt` binary of this build.
+pub fn hevopt() -> Command {
+    Command::cargo_bin("hevopt").unwrap()
+}
+
+/// Runs `hevopt` with `args`, requires success and parses stdout as JSON.
+pub fn json_of<S: AsRef<OsStr>>(args: impl IntoIterator<Item = S>) -> serde_json::Value {
+    let out = hevopt()
+        .args(args)
+        .assert()
+        .success()
+        .get_output()
+        .stdout
+        .clone();
+    serde_json::from_slice(&out).unwrap()
 }
