@@ -20,6 +20,7 @@ fn bench(c: &mut Criterion) {
             modes: ModeSource::Dp,
             dp_soc_points: 1001,
             max_iterations: 200,
+            max_memory_bytes: None,
         },
     };
     for vehicle in ["p2", "series"] {

@@ -6,6 +6,7 @@ use std::path::Path;
 
 use hevopt::benchmark::{self, Event, Finished, Matrix, MatrixSpec, Row};
 use hevopt::cycle::{BUILTIN_NAMES, DriveCycle};
+use hevopt::memory::MemoryLimit;
 use hevopt::plot::{self, RunTrace};
 use hevopt::powertrain;
 use hevopt::report::{self, CycleListing, CycleReport, RunReport, SimulateReport, TraceSummary};
@@ -313,17 +314,22 @@ pub fn run(
     soc0: Option<f64>,
     json: bool,
     out: Option<&Path>,
+    max_memory: Option<u64>,
 ) -> Output {
     let v = Vehicle::load(vehicle).map_err(Failure::input)?;
     let c = DriveCycle::load(cycle).map_err(Failure::input)?;
     let has_battery = v.battery.is_some();
-    let chosen: Box<dyn Strategy> = if has_battery {
+    let mut chosen: Box<dyn Strategy> = if has_battery {
         strategy::preset::load(strategy).map_err(Failure::input)?
     } else {
         Box::new(GearOnly) // a vehicle without a battery has only the gear to choose
     };
+    if let Some(bytes) = max_memory {
+        chosen.limit_memory(bytes);
+    }
     let options = ProblemOptions {
         soc_initial: soc0,
+        max_memory_bytes: max_memory,
         ..ProblemOptions::default()
     };
     let tolerance = options.soc_tolerance;
@@ -633,13 +639,33 @@ pub fn problem_export(vehicle: &str, cycle: &str, options: ProblemOptions, out: 
 }
 
 /// `hevopt dp --problem FILE.npz`: the DP of a problem file (embedded model
-/// only: there is no plant to replay).
-pub fn dp_file(path: &Path, soc_points: usize, json: bool, cost_to_go: Option<&Path>) -> Output {
+/// only: there is no plant to replay). The solve and the cost-to-go export
+/// are refused together when they would not fit `max_memory`.
+pub fn dp_file(
+    path: &Path,
+    soc_points: usize,
+    json: bool,
+    cost_to_go: Option<&Path>,
+    max_memory: Option<u64>,
+) -> Output {
     let input = strategy::npz::read(path).map_err(Failure::input)?;
+    let limit = MemoryLimit::or_machine(max_memory);
+    if cost_to_go.is_some() {
+        let estimate = strategy::dp::memory_estimate_bytes(&input, soc_points)
+            + strategy::npz::cost_to_go_memory_bytes(&input, soc_points);
+        let what = || {
+            format!(
+                "{} with its cost-to-go export",
+                strategy::dp::describe_solve(&input, soc_points)
+            )
+        };
+        limit.check(what, estimate).map_err(Failure::input)?;
+    }
     let start = std::time::Instant::now();
     let sol = {
         let mut progress = Progress::new("dp");
-        strategy::dp::solve(&input, soc_points, &mut progress).map_err(Failure::input)?
+        strategy::dp::solve_within(&input, soc_points, limit, &mut progress)
+            .map_err(Failure::input)?
     };
     let runtime_s = start.elapsed().as_secs_f64();
     if let Some(out) = cost_to_go {

@@ -34,6 +34,7 @@ pub mod components;
 pub mod cycle;
 pub mod energy;
 pub mod fit;
+pub mod memory;
 pub mod plot;
 pub mod powertrain;
 pub mod report;

@@ -59,6 +59,10 @@ enum Command {
         /// Threads for the stage table and DP (0: all cores); results do not depend on it.
         #[arg(long, default_value_t = 0)]
         threads: usize,
+        /// Memory one allocation (stage table, DP cost-to-go) may use, e.g. 4G
+        /// (default: half the machine's memory or of `ulimit -v`).
+        #[arg(long, value_parser = hevopt::memory::parse_bytes)]
+        max_memory: Option<u64>,
     },
     /// The optimal benchmark: every vehicle × cycle × strategy, with the gap to
     /// the DP optimum and the fuel saved against the conventional baseline.
@@ -127,6 +131,10 @@ enum Command {
         /// of --soc-points SOCs.
         #[arg(long)]
         cost_to_go: Option<std::path::PathBuf>,
+        /// Memory one allocation (stage table, DP cost-to-go) may use, e.g. 4G
+        /// (default: half the machine's memory or of `ulimit -v`).
+        #[arg(long, value_parser = hevopt::memory::parse_bytes)]
+        max_memory: Option<u64>,
     },
     /// Simulate a vehicle on a cycle with the default control rule.
     Simulate {
@@ -215,6 +223,10 @@ enum ProblemAction {
         /// The .npz file to write.
         #[arg(long)]
         out: std::path::PathBuf,
+        /// Memory one allocation (stage table, DP cost-to-go) may use, e.g. 4G
+        /// (default: half the machine's memory or of `ulimit -v`).
+        #[arg(long, value_parser = hevopt::memory::parse_bytes)]
+        max_memory: Option<u64>,
     },
 }
 
@@ -323,8 +335,18 @@ fn main() -> ExitCode {
             json,
             out,
             threads,
-        } => hevopt::Threads::from_count(threads)
-            .install(|| cli::run(&vehicle, &cycle, &strategy, soc0, json, out.as_deref())),
+            max_memory,
+        } => hevopt::Threads::from_count(threads).install(|| {
+            cli::run(
+                &vehicle,
+                &cycle,
+                &strategy,
+                soc0,
+                json,
+                out.as_deref(),
+                max_memory,
+            )
+        }),
         Command::Bench {
             vehicles,
             cycles,
@@ -365,10 +387,12 @@ fn main() -> ExitCode {
                     gear,
                     soc0,
                     out,
+                    max_memory,
                 },
         } => {
             let mut options = hevopt::strategy::ProblemOptions {
                 soc_initial: soc0,
+                max_memory_bytes: max_memory,
                 ..Default::default()
             };
             let c = &mut options.controls;
@@ -386,8 +410,16 @@ fn main() -> ExitCode {
             threads,
             json,
             cost_to_go,
-        } => hevopt::Threads::from_count(threads)
-            .install(|| cli::dp_file(&problem, soc_points, json, cost_to_go.as_deref())),
+            max_memory,
+        } => hevopt::Threads::from_count(threads).install(|| {
+            cli::dp_file(
+                &problem,
+                soc_points,
+                json,
+                cost_to_go.as_deref(),
+                max_memory,
+            )
+        }),
         Command::Vehicle { action } => match action {
             VehicleAction::Show { vehicle, json } => cli::vehicle_show(&vehicle, json),
             VehicleAction::Export {

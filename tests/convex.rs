@@ -25,6 +25,7 @@ fn convex_is_within_one_percent_of_dp_on_p2_and_series() {
             modes: ModeSource::Dp,
             dp_soc_points: 1001,
             max_iterations: 200,
+            max_memory_bytes: None,
         },
     };
     for vehicle in ["p2", "series"] {
@@ -133,6 +134,7 @@ fn convex_with_the_ool_rules_modes() {
             modes: ModeSource::Ool,
             dp_soc_points: 1001,
             max_iterations: 200,
+            max_memory_bytes: None,
         },
     };
     let run = strategy::run(&p, &convex, &mut Silent).unwrap();

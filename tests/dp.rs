@@ -205,3 +205,112 @@ fn the_cost_to_go_map_and_policy_are_exported() {
         }
     }
 }
+
+/// A grid too large for the memory limit is refused before anything is
+/// allocated, exit code 2, with the grid and the estimate; the estimate
+/// counts at least the cost-to-go's 8 bytes per step and grid point.
+#[test]
+fn a_grid_beyond_the_memory_limit_is_refused_with_its_estimate() {
+    use hevopt::memory::MemoryLimit;
+    use hevopt::strategy::dp::{DpError, memory_estimate_bytes, solve_within};
+    let p = problem("p2", "wltc3b").unwrap();
+    let input = hevopt::strategy::dp::DpInput::from_problem(&p).unwrap();
+    let n = input.n_steps() as u64;
+    let estimate = memory_estimate_bytes(&input, 1_000_000);
+    assert!(estimate >= n * 1_000_000 * 8, "{estimate}");
+    assert_eq!(
+        memory_estimate_bytes(&input, 2001) - memory_estimate_bytes(&input, 1001),
+        n * 1000 * 8 + 2 * 7 * 1000 * 8,
+        "linear in the grid"
+    );
+    let limit = MemoryLimit::explicit(estimate - 1);
+    match solve_within(&input, 1_000_000, limit, &mut Silent) {
+        Err(DpError::Memory(e)) => {
+            assert_eq!(e.estimate_bytes, estimate);
+            assert_eq!(e.limit.bytes, estimate - 1);
+        }
+        other => panic!("expected a memory error, found {other:?}"),
+    }
+    // The strategy reports it typed, through a preset's limit.
+    let mut strategy = dp(1001);
+    strategy.limit_memory(1 << 20);
+    assert!(matches!(
+        strategy::run(&p, &strategy, &mut Silent),
+        Err(strategy::StrategyError::Dp(e)) if matches!(*e, DpError::Memory(_))
+    ));
+
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("p2_wltc3b.npz");
+    hevopt::strategy::npz::write(&input, &file).unwrap();
+    hevopt()
+        .args([
+            "dp",
+            "--soc-points",
+            "1000000",
+            "--max-memory",
+            "3G",
+            "--problem",
+        ])
+        .arg(&file)
+        .assert()
+        .code(2)
+        .stderr(predicates::str::contains(format!(
+            "DP on {n} steps × 1000000 SOC points needs about 14.5 GB"
+        )));
+    hevopt()
+        .args([
+            "dp",
+            "--soc-points",
+            "1001",
+            "--max-memory",
+            "lots",
+            "--problem",
+        ])
+        .arg(&file)
+        .assert()
+        .code(2)
+        .stderr(predicates::str::contains("expected a size"));
+}
+
+/// Under a 3 GB address-space limit the default limit follows it: the
+/// million-point grid exits 2 with its estimate instead of aborting in the
+/// allocator.
+#[cfg(target_os = "linux")]
+#[test]
+fn the_default_limit_follows_the_address_space_limit() {
+    let p = problem("p2", "wltc3b").unwrap();
+    let input = hevopt::strategy::dp::DpInput::from_problem(&p).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let file = dir.path().join("p2_wltc3b.npz");
+    hevopt::strategy::npz::write(&input, &file).unwrap();
+    let bin = assert_cmd::cargo::cargo_bin("hevopt");
+    let script = format!(
+        "ulimit -v 3000000 && exec '{}' dp --soc-points 1000000 --problem '{}'",
+        bin.display(),
+        file.display()
+    );
+    assert_cmd::Command::new("sh")
+        .args(["-c", &script])
+        .assert()
+        .code(2)
+        .stderr(predicates::str::contains("50 % of the address-space limit"));
+}
+
+/// The stage table is refused likewise when it would not fit.
+#[test]
+fn a_stage_table_beyond_the_memory_limit_is_refused() {
+    let vehicle = hevopt::vehicle::Vehicle::preset("p2").unwrap();
+    let cycle = hevopt::cycle::DriveCycle::load("wltc3b").unwrap();
+    let options = strategy::ProblemOptions {
+        max_memory_bytes: Some(1 << 20),
+        ..Default::default()
+    };
+    match strategy::Problem::new(vehicle, cycle, options) {
+        Err(strategy::ProblemError::Memory(e)) => {
+            assert!(e.what.contains("stage table"), "{}", e.what);
+            assert!(e.estimate_bytes > 1 << 20);
+        }
+        Err(other) => panic!("expected a memory error, found {other}"),
+        Ok(_) => panic!("expected a memory error"),
+    }
+}

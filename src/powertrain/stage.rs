@@ -48,6 +48,15 @@ pub struct StageTable {
 }
 
 impl StageTable {
+    /// The memory [`Self::build`] needs for `n_steps` × `n_controls` \[bytes\]:
+    /// fuel rate and battery power per entry, once in the rows and once in
+    /// the table they are joined into.
+    pub fn memory_estimate_bytes(n_steps: usize, n_controls: usize) -> u64 {
+        (n_steps as u64)
+            .saturating_mul(n_controls as u64)
+            .saturating_mul(2 * 2 * 8)
+    }
+
     /// Evaluates every control at every step, in parallel over steps in the
     /// current rayon pool (the caller chooses it; see [`crate::Threads`]).
     pub fn build(powertrain: &dyn Powertrain, demands: &[StepDemand]) -> Self {

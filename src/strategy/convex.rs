@@ -74,6 +74,9 @@ pub struct ConvexParams {
     pub dp_soc_points: usize,
     /// Interior-point iterations at most.
     pub max_iterations: u32,
+    /// Memory the mode DP may use \[bytes\]; `None`: the machine's default.
+    #[serde(default)]
+    pub max_memory_bytes: Option<u64>,
 }
 
 impl ConvexParams {
@@ -553,13 +556,20 @@ impl Strategy for Convex {
         &self.name
     }
 
+    fn limit_memory(&mut self, bytes: u64) {
+        self.params.max_memory_bytes = Some(bytes);
+    }
+
     fn plan(&self, problem: &Problem, observer: &mut dyn Observer) -> Result<Plan, StrategyError> {
         problem.require_battery("the convex strategy")?;
         let (mode_plan, mode_strategy) = match self.params.modes {
             ModeSource::Dp => {
                 let dp = Dp {
                     name: "dp".into(),
-                    params: DpParams::new(self.params.dp_soc_points),
+                    params: DpParams {
+                        max_memory_bytes: self.params.max_memory_bytes,
+                        ..DpParams::new(self.params.dp_soc_points)
+                    },
                 };
                 (dp.plan(problem, &mut super::Silent)?, "dp")
             }

@@ -49,6 +49,7 @@ use crate::threads::Crew;
 use serde::Serialize;
 
 use super::{Observer, Plan, Problem, Strategy, StrategyError};
+use crate::memory::{MemoryError, MemoryLimit};
 
 /// The one-state DP problem (the arrays of `hevopt problem export`).
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -544,6 +545,9 @@ pub enum DpError {
     /// Bad input.
     #[error("DP input: {0}")]
     Input(String),
+    /// The cost-to-go would not fit the memory limit.
+    #[error(transparent)]
+    Memory(#[from] MemoryError),
     /// The final window cannot be reached from the initial SOC.
     #[error(
         "the final SOC window [{min:.4}, {max:.4}] cannot be reached from SOC {initial:.4}: from step {step} on only [{lo:.4}, {hi:.4}] can reach it"
@@ -1048,20 +1052,58 @@ fn stage_kernel_avx512(job: &KernelJob, out: &mut [f64]) {
     stage_kernel_span::<false>(job, out, full);
 }
 
-/// Solves the DP on `soc_points` grid points in the current rayon pool.
+/// Solves the DP on `soc_points` grid points in the current rayon pool,
+/// within the machine's default memory limit ([`MemoryLimit::machine`]).
 pub fn solve(
     input: &DpInput,
     soc_points: usize,
     observer: &mut dyn Observer,
 ) -> Result<DpSolution, DpError> {
-    solve_with(input, soc_points, observer, false)
+    solve_within(input, soc_points, MemoryLimit::machine(), observer)
 }
 
-/// [`solve`], with `plain` the reference recursion (every grid point through
-/// [`best_move_with`]) instead of the stage kernel: tests prove them equal.
+/// [`solve`] within `limit`: refused before anything is allocated when
+/// [`memory_estimate_bytes`] exceeds it.
+pub fn solve_within(
+    input: &DpInput,
+    soc_points: usize,
+    limit: MemoryLimit,
+    observer: &mut dyn Observer,
+) -> Result<DpSolution, DpError> {
+    solve_with(input, soc_points, limit, observer, false)
+}
+
+/// The memory a solve keeps \[bytes\]: J_k at every node of every step (twice
+/// with the engine state), the battery columns of the window's grid and of
+/// one refined grid, the plan.
+pub fn memory_estimate_bytes(input: &DpInput, soc_points: usize) -> u64 {
+    let (n, m) = (input.n_steps() as u64, soc_points as u64);
+    let states = if input.has_engine_state() { 2 } else { 1 };
+    let per_stage = (m + 2) * 8 + std::mem::size_of::<Stage>() as u64;
+    let columns = 2 * 7 * m * 8;
+    let plan = n * 16;
+    (states * n).saturating_mul(per_stage) + columns + plan
+}
+
+/// What a solve of `input` on `soc_points` points is, for a memory error.
+pub fn describe_solve(input: &DpInput, soc_points: usize) -> String {
+    let states = if input.has_engine_state() {
+        " × 2 engine states"
+    } else {
+        ""
+    };
+    format!(
+        "DP on {} steps × {soc_points} SOC points{states}",
+        input.n_steps()
+    )
+}
+
+/// [`solve_within`], with `plain` the reference recursion (every grid point
+/// through [`best_move_with`]) instead of the stage kernel: tests prove them equal.
 fn solve_with(
     input: &DpInput,
     soc_points: usize,
+    limit: MemoryLimit,
     observer: &mut dyn Observer,
     plain: bool,
 ) -> Result<DpSolution, DpError> {
@@ -1071,6 +1113,10 @@ fn solve_with(
             "3 to {MAX_SOC_POINTS} SOC points are needed, found {soc_points}"
         )));
     }
+    limit.check(
+        || describe_solve(input, soc_points),
+        memory_estimate_bytes(input, soc_points),
+    )?;
     let n = input.n_steps();
     let m = soc_points;
     // The window's grid (level 0) and its battery values, reused by every
@@ -1488,6 +1534,9 @@ pub struct DpParams {
     /// becomes a second DP state, so the penalty is charged exactly.
     #[serde(default)]
     pub engine_start_g: f64,
+    /// Memory a solve may use \[bytes\]; `None`: [`MemoryLimit::machine`].
+    #[serde(default)]
+    pub max_memory_bytes: Option<u64>,
 }
 
 /// How the DP values the final SOC inside the hard final window.
@@ -1514,6 +1563,7 @@ impl DpParams {
             terminal_cost: TerminalSetting::Marginal,
             terminal_cost_g_per_soc: None,
             engine_start_g: 0.0,
+            max_memory_bytes: None,
         }
     }
 
@@ -1582,6 +1632,10 @@ impl Strategy for Dp {
         &self.name
     }
 
+    fn limit_memory(&mut self, bytes: u64) {
+        self.params.max_memory_bytes = Some(bytes);
+    }
+
     fn is_optimum(&self) -> bool {
         true
     }
@@ -1596,6 +1650,7 @@ impl Strategy for Dp {
     fn plan(&self, problem: &Problem, observer: &mut dyn Observer) -> Result<Plan, StrategyError> {
         let mut input = DpInput::from_problem(problem)?;
         input.engine_start_g = self.params.engine_start_g;
+        let limit = MemoryLimit::or_machine(self.params.max_memory_bytes);
         let (lo_limit, hi_limit) = (input.soc_min, input.soc_max);
         let (target, tol) = (problem.soc_target, problem.soc_tolerance);
         let price = match self.params.terminal_cost {
@@ -1615,8 +1670,7 @@ impl Strategy for Dp {
         let mut evaluations = 0;
         let mut solves = 0;
         loop {
-            let sol = solve(&input, self.params.soc_points, observer)
-                .map_err(|e| StrategyError::Search(e.to_string()))?;
+            let sol = solve_within(&input, self.params.soc_points, limit, observer)?;
             solves += 1;
             evaluations += sol.transitions;
             let embedded_final = *sol.soc.last().expect("at least one step");
@@ -1815,7 +1869,7 @@ mod tests {
             );
             assert!((sol.cost_to_go_initial_g - exact).abs() < 1e-9);
             // The kernel path equals the plain recursion here too.
-            let plain = solve_with(&input, 61, &mut silent, true).unwrap();
+            let plain = solve_with(&input, 61, MemoryLimit::machine(), &mut silent, true).unwrap();
             assert_eq!(plain, sol);
         }
     }
@@ -1843,7 +1897,7 @@ mod tests {
         let last = *penalised.soc.last().unwrap();
         assert!(last >= input.soc_final_min - 1e-12 && last <= input.soc_final_max + 1e-12);
         assert!(penalised.fuel_g >= free.fuel_g - 1e-9);
-        let plain = solve_with(&input, 61, &mut silent, true).unwrap();
+        let plain = solve_with(&input, 61, MemoryLimit::machine(), &mut silent, true).unwrap();
         assert_eq!(plain, solve(&input, 61, &mut silent).unwrap());
     }
 
@@ -1908,8 +1962,10 @@ mod tests {
         let mut silent = super::super::Silent;
         let input = p2_jn1015();
         for points in [61, 301] {
-            let fast = solve_with(&input, points, &mut silent, false).unwrap();
-            let plain = solve_with(&input, points, &mut silent, true).unwrap();
+            let fast =
+                solve_with(&input, points, MemoryLimit::machine(), &mut silent, false).unwrap();
+            let plain =
+                solve_with(&input, points, MemoryLimit::machine(), &mut silent, true).unwrap();
             assert_eq!(fast, plain, "{points} points");
         }
     }

@@ -20,6 +20,7 @@ use std::time::Instant;
 use serde::Serialize;
 
 use crate::cycle::DriveCycle;
+use crate::memory::{MemoryError, MemoryLimit};
 use crate::powertrain::stage::{InfeasibleStep, StageTable};
 use crate::powertrain::{self, BuildError, ControlSettings, DemandError, Powertrain, StepDemand};
 use crate::sim::{self, Replay, ReplayError};
@@ -36,6 +37,8 @@ pub struct ProblemOptions {
     pub soc_tolerance: f64,
     /// Control discretisation.
     pub controls: ControlSettings,
+    /// Memory the stage table may use \[bytes\]; `None`: [`MemoryLimit::machine`].
+    pub max_memory_bytes: Option<u64>,
 }
 
 impl Default for ProblemOptions {
@@ -45,6 +48,7 @@ impl Default for ProblemOptions {
             soc_target: None,
             soc_tolerance: 0.001,
             controls: ControlSettings::default(),
+            max_memory_bytes: None,
         }
     }
 }
@@ -71,6 +75,9 @@ pub enum ProblemError {
     /// An SOC outside the battery's window, or a bad tolerance.
     #[error("{0}")]
     Soc(String),
+    /// The stage table would not fit the memory limit.
+    #[error(transparent)]
+    Memory(#[from] MemoryError),
 }
 
 /// A validated energy-management problem.
@@ -128,6 +135,11 @@ impl Problem {
                 (s0, s1)
             }
         };
+        let (n, nu) = (demands.len(), powertrain.n_controls());
+        MemoryLimit::or_machine(options.max_memory_bytes).check(
+            || format!("the stage table of {n} steps × {nu} controls"),
+            StageTable::memory_estimate_bytes(n, nu),
+        )?;
         let table = StageTable::build(powertrain.as_ref(), &demands);
         if !table.followable() {
             return Err(ProblemError::CannotFollow {
@@ -283,6 +295,15 @@ pub enum StrategyError {
     /// The strategy does not apply to this vehicle.
     #[error("{0}")]
     NotApplicable(String),
+    /// The DP cannot be solved (its input, its memory, an unreachable window).
+    #[error(transparent)]
+    Dp(Box<dp::DpError>),
+}
+
+impl From<dp::DpError> for StrategyError {
+    fn from(error: dp::DpError) -> Self {
+        Self::Dp(Box::new(error))
+    }
 }
 
 /// Progress reports; every hook has a no-op default.
@@ -314,6 +335,10 @@ pub trait Strategy: Send + Sync {
     fn is_optimum(&self) -> bool {
         false
     }
+
+    /// Caps what the strategy allocates \[bytes\] (the DP's cost-to-go);
+    /// strategies whose memory no setting can grow ignore it.
+    fn limit_memory(&mut self, _bytes: u64) {}
 }
 
 /// A strategy's run: the plant replay of its plan and its facts.

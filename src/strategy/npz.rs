@@ -106,6 +106,16 @@ pub fn write(input: &DpInput, path: &Path) -> Result<(), NpzError> {
     Ok(())
 }
 
+/// The memory [`write_cost_to_go`] needs on `points` SOCs \[bytes\]: J and
+/// the policy (8 bytes each) per step and grid point, twice with the engine
+/// state, and the archive's copy of them.
+pub fn cost_to_go_memory_bytes(input: &DpInput, points: usize) -> u64 {
+    let states = if input.has_engine_state() { 2 } else { 1 };
+    (input.n_steps() as u64)
+        .saturating_mul(points as u64)
+        .saturating_mul(states * 16 * 2)
+}
+
 /// Writes the cost-to-go map and the policy of a solved DP to `path`, on a
 /// uniform grid of `points` SOCs over the window: `soc_grid[M]`,
 /// `cost_to_go_g[N, M]` (J_k(x) in g, +inf where the final window cannot be
