@@ -64,16 +64,18 @@ fn a_preset_without_measurements_is_refused() {
 }
 
 /// The ±5 % the models must meet, on every row that meets it today: the
-/// Prius on HWFET, the Ioniq (`p2`) on HWFET and US06 and the Mazda3 on
-/// FTP-75 and HWFET, with the reference controller (ECMS; `gear_only` for the
-/// conventional car). The rows not yet within it (`prius` FTP-75 and US06,
-/// `p2` FTP-75) are in docs/validation.md with their causes; each joins this
-/// list when it passes.
+/// Prius on FTP-75 and HWFET, the Ioniq (`p2`) on HWFET and US06 and the
+/// Mazda3 on FTP-75 and HWFET, with the reference controller (ECMS;
+/// `gear_only` for the conventional car). The rows not yet within it
+/// (`prius` US06, `p2` FTP-75) are in docs/validation.md with their causes;
+/// each joins this list when it passes.
 #[test]
 fn the_validated_rows_stay_within_five_per_cent_of_epas_measurements() {
     let rows =
-        validation::validate(&["p2".into(), "mazda3".into()], &validation::STRATEGIES).unwrap();
+        validation::validate(&["prius".into(), "p2".into(), "mazda3".into()], &["ecms"]).unwrap();
     let guarded = [
+        ("prius", Procedure::Ftp75, "ecms"),
+        ("prius", Procedure::Hwfet, "ecms"),
         ("p2", Procedure::Hwfet, "ecms"),
         ("p2", Procedure::Us06, "ecms"),
         ("mazda3", Procedure::Ftp75, "gear_only"),
