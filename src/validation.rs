@@ -21,7 +21,7 @@
 //! - **Charge sustaining (SAE J1711).** The strategies end each test within
 //!   their SOC tolerance of the initial SOC; the net energy change |NEC|/E_fuel
 //!   is reported, and the fuel is the replay's SOC-corrected fuel
-//!   ([`crate::sim::replay`]), distributed over the bags in proportion to
+//!   ([`crate::sim::replay`](mod@crate::sim::replay)), distributed over the bags in proportion to
 //!   their fuel (J1711 accepts the uncorrected figure when |NEC| ≤ 1 % of
 //!   the fuel energy; the correction is then below that).
 

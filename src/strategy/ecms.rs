@@ -144,7 +144,7 @@ pub fn plan_fixed(
 }
 
 /// ECMS with factor `s_before` for the steps before `switch` and `s_after`
-/// from there on (the time-sharing of [`illinois`]).
+/// from there on (the time-sharing of `illinois`).
 pub fn plan_schedule(
     problem: &Problem,
     (s_before, s_after, switch): (f64, f64, usize),

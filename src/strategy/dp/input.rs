@@ -1,0 +1,328 @@
+//! The DP's problem: the stage table's fuel and battery power per step and
+//! control, the battery's tables, the SOC windows, the terminal cost.
+
+use super::moves::battery_current;
+use crate::strategy::{Problem, StrategyError};
+use serde::Serialize;
+
+/// The one-state DP problem (the arrays of `hevopt problem export`).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct DpInput {
+    /// Δt_k \[s\].
+    pub dt_s: Vec<f64>,
+    /// Controls per step U.
+    pub n_controls: usize,
+    /// ṁ_f\[k·U + u\] \[g/s\], NaN where infeasible.
+    pub fuel_g_per_s: Vec<f64>,
+    /// P_batt\[k·U + u\] \[W\], positive = discharge, NaN where infeasible.
+    pub battery_power_w: Vec<f64>,
+    /// SOC axis of the battery tables.
+    pub soc_axis: Vec<f64>,
+    /// V_oc(SOC) \[V\].
+    pub voc_v: Vec<f64>,
+    /// R when discharging \[Ω\].
+    pub r_discharge_ohm: Vec<f64>,
+    /// R when charging \[Ω\].
+    pub r_charge_ohm: Vec<f64>,
+    /// Q \[Ah\].
+    pub capacity_ah: f64,
+    /// η_c.
+    pub coulombic_efficiency_charge: f64,
+    /// Discharge current limit \[A\].
+    pub current_max_discharge_a: f64,
+    /// Charge current limit (magnitude) \[A\].
+    pub current_max_charge_a: f64,
+    /// SOC window.
+    pub soc_min: f64,
+    /// SOC window.
+    pub soc_max: f64,
+    /// Initial SOC.
+    pub soc_initial: f64,
+    /// Final window.
+    pub soc_final_min: f64,
+    /// Final window.
+    pub soc_final_max: f64,
+    /// Terminal cost on the final SOC inside the final window (zero by default).
+    pub terminal: TerminalCost,
+    /// Engine running under control u at step k, \[k·U + u\] (empty: no engine
+    /// state).
+    pub engine_on: Vec<bool>,
+    /// Equivalent fuel charged per engine start \[g\]; above zero (with
+    /// `engine_on`) the DP has the engine state as a second state.
+    pub engine_start_g: f64,
+    /// The engine runs before the first step.
+    pub engine_on_initial: bool,
+}
+
+/// A terminal cost on the final SOC x_N, in equivalent fuel \[g\]:
+/// `deficit_g_per_soc`·(x_t − x_N) below the reference x_t and
+/// −`surplus_g_per_soc`·(x_N − x_t) above it. Convex when deficit ≥ surplus
+/// (a deficit is charged at least at what a surplus is credited).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct TerminalCost {
+    /// x_t.
+    pub soc_reference: f64,
+    /// g per unit SOC below x_t.
+    pub deficit_g_per_soc: f64,
+    /// g per unit SOC above x_t.
+    pub surplus_g_per_soc: f64,
+}
+
+impl TerminalCost {
+    /// No terminal cost.
+    pub const NONE: Self = Self {
+        soc_reference: 0.0,
+        deficit_g_per_soc: 0.0,
+        surplus_g_per_soc: 0.0,
+    };
+
+    /// The cost at x_N \[g\].
+    #[inline]
+    pub fn at(&self, x: f64) -> f64 {
+        let d = self.soc_reference - x;
+        if d > 0.0 {
+            self.deficit_g_per_soc * d
+        } else {
+            self.surplus_g_per_soc * d
+        }
+    }
+}
+
+fn interp(axis: &[f64], values: &[f64], x: f64) -> f64 {
+    let n = axis.len();
+    let i = axis.partition_point(|&a| a <= x).clamp(1, n - 1) - 1;
+    let w = ((x - axis[i]) / (axis[i + 1] - axis[i])).clamp(0.0, 1.0);
+    values[i] + w * (values[i + 1] - values[i])
+}
+
+impl DpInput {
+    /// The DP problem of a [`Problem`]: its stage table and its battery, with
+    /// the final window target ± the problem's tolerance.
+    pub fn from_problem(problem: &Problem) -> Result<Self, StrategyError> {
+        let b = problem.require_battery("DP")?;
+        let pack = &b.pack;
+        let (lo, hi) = pack.soc_range();
+        let soc_axis: Vec<f64> = (0..=100)
+            .map(|i| lo + (hi - lo) * f64::from(i) / 100.0)
+            .collect();
+        let voc_v = soc_axis
+            .iter()
+            .map(|&x| pack.open_circuit_v(x).unwrap_or(f64::NAN))
+            .collect();
+        let r_discharge_ohm = soc_axis
+            .iter()
+            .map(|&x| pack.r0_ohm(x, true).unwrap_or(f64::NAN))
+            .collect();
+        let r_charge_ohm = soc_axis
+            .iter()
+            .map(|&x| pack.r0_ohm(x, false).unwrap_or(f64::NAN))
+            .collect();
+        let t = &problem.table;
+        Ok(Self {
+            dt_s: t.dt_s.clone(),
+            n_controls: t.n_controls,
+            fuel_g_per_s: t.fuel_g_per_s.clone(),
+            battery_power_w: t.battery_power_w.clone(),
+            soc_axis,
+            voc_v,
+            r_discharge_ohm,
+            r_charge_ohm,
+            capacity_ah: pack.capacity_ah(),
+            coulombic_efficiency_charge: pack.coulombic_efficiency_charge,
+            current_max_discharge_a: pack.current_max_discharge_a,
+            current_max_charge_a: pack.current_max_charge_a,
+            soc_min: b.soc_min,
+            soc_max: b.soc_max,
+            soc_initial: problem.soc_initial,
+            soc_final_min: (problem.soc_target - problem.soc_tolerance).max(b.soc_min),
+            soc_final_max: (problem.soc_target + problem.soc_tolerance).min(b.soc_max),
+            terminal: TerminalCost::NONE,
+            engine_on: (0..t.n_steps)
+                .flat_map(|k| {
+                    let d = &problem.demands[k];
+                    (0..t.n_controls).map(move |u| problem.powertrain.describe(d, u).engine_on)
+                })
+                .collect(),
+            engine_start_g: 0.0,
+            engine_on_initial: false,
+        })
+    }
+
+    /// The DP has the engine state (a start penalty and the engine flags).
+    pub fn has_engine_state(&self) -> bool {
+        self.engine_start_g > 0.0 && !self.engine_on.is_empty()
+    }
+
+    /// Control u at step k runs the engine.
+    #[inline]
+    pub(super) fn engine_runs(&self, k: usize, u: usize) -> bool {
+        self.engine_on
+            .get(k * self.n_controls + u)
+            .copied()
+            .unwrap_or(false)
+    }
+
+    /// Number of steps.
+    pub fn n_steps(&self) -> usize {
+        self.dt_s.len()
+    }
+
+    /// Checks shapes and ranges.
+    pub fn validate(&self) -> Result<(), String> {
+        let n = self.n_steps();
+        if n == 0 || self.n_controls == 0 {
+            return Err("no steps or no controls".into());
+        }
+        if self.fuel_g_per_s.len() != n * self.n_controls
+            || self.battery_power_w.len() != n * self.n_controls
+        {
+            return Err(format!(
+                "fuel and power arrays must have {n} × {} entries",
+                self.n_controls
+            ));
+        }
+        let m = self.soc_axis.len();
+        if m < 2
+            || self.voc_v.len() != m
+            || self.r_discharge_ohm.len() != m
+            || self.r_charge_ohm.len() != m
+        {
+            return Err("battery tables must share one SOC axis of at least 2 points".into());
+        }
+        if self.soc_axis.windows(2).any(|w| w[1] <= w[0]) {
+            return Err("soc_axis must increase strictly".into());
+        }
+        if let Some(i) = self.voc_v.iter().position(|v| !(v.is_finite() && *v > 0.0)) {
+            return Err(format!(
+                "voc_v[{i}] = {}: open-circuit voltages must be finite and > 0 V",
+                self.voc_v[i]
+            ));
+        }
+        for (name, r) in [
+            ("r_discharge_ohm", &self.r_discharge_ohm),
+            ("r_charge_ohm", &self.r_charge_ohm),
+        ] {
+            if let Some(i) = r.iter().position(|r| !(r.is_finite() && *r >= 0.0)) {
+                return Err(format!(
+                    "{name}[{i}] = {}: resistances must be finite and ≥ 0 Ω",
+                    r[i]
+                ));
+            }
+        }
+        if let Some(k) = self.dt_s.iter().position(|d| !(d.is_finite() && *d > 0.0)) {
+            return Err(format!(
+                "dt_s[{k}] = {}: steps must be finite and > 0 s",
+                self.dt_s[k]
+            ));
+        }
+        let u_of = |i: usize| (i / self.n_controls, i % self.n_controls);
+        if let Some(i) = self
+            .fuel_g_per_s
+            .iter()
+            .position(|f| !(f.is_nan() || (f.is_finite() && *f >= 0.0)))
+        {
+            let (k, u) = u_of(i);
+            return Err(format!(
+                "fuel_g_per_s[{k}, {u}] = {}: fuel rates must be finite and ≥ 0 g/s (NaN marks an infeasible control)",
+                self.fuel_g_per_s[i]
+            ));
+        }
+        if let Some(i) = (0..self.fuel_g_per_s.len())
+            .position(|i| !self.fuel_g_per_s[i].is_nan() && !self.battery_power_w[i].is_finite())
+        {
+            let (k, u) = u_of(i);
+            return Err(format!(
+                "battery_power_w[{k}, {u}] = {} for a feasible control (fuel {} g/s): powers must be finite",
+                self.battery_power_w[i], self.fuel_g_per_s[i]
+            ));
+        }
+        if !(self.current_max_discharge_a > 0.0 && self.current_max_charge_a > 0.0) {
+            return Err(format!(
+                "current limits must be > 0 A (∞ for none), found {} and {}",
+                self.current_max_discharge_a, self.current_max_charge_a
+            ));
+        }
+        if !(self.soc_min < self.soc_max && self.soc_final_min <= self.soc_final_max) {
+            return Err("SOC window and final window must be ordered".into());
+        }
+        if !(self.soc_initial >= self.soc_min && self.soc_initial <= self.soc_max) {
+            return Err(format!(
+                "initial SOC {} outside the window",
+                self.soc_initial
+            ));
+        }
+        if !(self.capacity_ah > 0.0
+            && self.coulombic_efficiency_charge > 0.0
+            && self.coulombic_efficiency_charge <= 1.0)
+        {
+            return Err("capacity must be positive and η_c in (0, 1]".into());
+        }
+        if !self.engine_on.is_empty() && self.engine_on.len() != n * self.n_controls {
+            return Err(format!(
+                "engine_on must have {n} × {} entries, found {}",
+                self.n_controls,
+                self.engine_on.len()
+            ));
+        }
+        if !(self.engine_start_g.is_finite() && self.engine_start_g >= 0.0) {
+            return Err(format!(
+                "engine_start_g must be finite and ≥ 0, found {}",
+                self.engine_start_g
+            ));
+        }
+        let t = &self.terminal;
+        if !(t.soc_reference.is_finite()
+            && t.deficit_g_per_soc.is_finite()
+            && t.surplus_g_per_soc.is_finite()
+            && t.deficit_g_per_soc >= t.surplus_g_per_soc)
+        {
+            return Err(format!(
+                "the terminal cost must be finite with deficit ≥ surplus g per SOC, found {} and {}",
+                t.deficit_g_per_soc, t.surplus_g_per_soc
+            ));
+        }
+        Ok(())
+    }
+
+    /// x_{k+1} from x with battery power `p` over step k, or `None` if the
+    /// battery cannot (ignores the SOC window).
+    #[inline]
+    pub fn step(&self, k: usize, x: f64, p: f64) -> Option<f64> {
+        self.step_with(k, x, p, &self.battery_at(x))
+    }
+
+    /// V_oc, R_dis and R_chg at x.
+    #[inline]
+    pub(super) fn battery_at(&self, x: f64) -> [f64; 3] {
+        [
+            interp(&self.soc_axis, &self.voc_v, x),
+            interp(&self.soc_axis, &self.r_discharge_ohm, x),
+            interp(&self.soc_axis, &self.r_charge_ohm, x),
+        ]
+    }
+
+    /// [`Self::step`] with the battery values at x given ([`Self::battery_at`]).
+    #[inline]
+    pub(super) fn step_with(&self, k: usize, x: f64, p: f64, battery: &[f64; 3]) -> Option<f64> {
+        let [v, r_dis, r_chg] = *battery;
+        let r = if p > 0.0 { r_dis } else { r_chg };
+        let i = battery_current(v, r, 0.5 / r, p);
+        // NaN (no real root) fails both comparisons.
+        if !(i <= self.current_max_discharge_a && i >= -self.current_max_charge_a) {
+            return None;
+        }
+        let eta = if i < 0.0 {
+            self.coulombic_efficiency_charge
+        } else {
+            1.0
+        };
+        Some(x - eta * i * (self.dt_s[k] / (3600.0 * self.capacity_ah)))
+    }
+
+    #[inline]
+    pub(super) fn entry(&self, k: usize, u: usize) -> Option<(f64, f64)> {
+        let i = k * self.n_controls + u;
+        let f = self.fuel_g_per_s[i];
+        (!f.is_nan()).then(|| (f, self.battery_power_w[i]))
+    }
+}

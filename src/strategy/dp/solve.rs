@@ -1,0 +1,323 @@
+//! The backward recursion over the stages and the forward pass.
+
+use super::grid::{GridColumns, StageGrid, kernel_chunk};
+use super::input::DpInput;
+use super::kernel::{KernelJob, stage_kernel};
+use super::moves::{Next, best_move, best_move_with, interval, moves};
+use super::solution::{CostToGo, DpError, DpSolution};
+use super::stage::{Stage, lookup};
+use crate::memory::MemoryLimit;
+use crate::strategy::Observer;
+use crate::threads::Crew;
+
+/// Solves the DP on `soc_points` grid points in the current rayon pool,
+/// within the machine's default memory limit ([`MemoryLimit::machine`]).
+pub fn solve(
+    input: &DpInput,
+    soc_points: usize,
+    observer: &mut dyn Observer,
+) -> Result<DpSolution, DpError> {
+    solve_within(input, soc_points, MemoryLimit::machine(), observer)
+}
+
+/// [`solve`] within `limit`: refused before anything is allocated when
+/// [`memory_estimate_bytes`] exceeds it.
+pub fn solve_within(
+    input: &DpInput,
+    soc_points: usize,
+    limit: MemoryLimit,
+    observer: &mut dyn Observer,
+) -> Result<DpSolution, DpError> {
+    solve_with(input, soc_points, limit, observer, false)
+}
+
+/// The memory a solve keeps \[bytes\]: J_k at every node of every step (twice
+/// with the engine state), the battery columns of the window's grid and of
+/// one refined grid, the plan.
+pub fn memory_estimate_bytes(input: &DpInput, soc_points: usize) -> u64 {
+    let (n, m) = (input.n_steps() as u64, soc_points as u64);
+    let states = if input.has_engine_state() { 2 } else { 1 };
+    let per_stage = (m + 2) * 8 + std::mem::size_of::<Stage>() as u64;
+    let columns = 2 * 7 * m * 8;
+    let plan = n * 16;
+    (states * n).saturating_mul(per_stage) + columns + plan
+}
+
+/// What a solve of `input` on `soc_points` points is, for a memory error.
+pub fn describe_solve(input: &DpInput, soc_points: usize) -> String {
+    let states = if input.has_engine_state() {
+        " × 2 engine states"
+    } else {
+        ""
+    };
+    format!(
+        "DP on {} steps × {soc_points} SOC points{states}",
+        input.n_steps()
+    )
+}
+
+/// [`solve_within`], with `plain` the reference recursion (every grid point
+/// through [`best_move_with`]) instead of the stage kernel: tests prove them equal.
+pub(super) fn solve_with(
+    input: &DpInput,
+    soc_points: usize,
+    limit: MemoryLimit,
+    observer: &mut dyn Observer,
+    plain: bool,
+) -> Result<DpSolution, DpError> {
+    input.validate().map_err(DpError::Input)?;
+    if !(3..=MAX_SOC_POINTS).contains(&soc_points) {
+        return Err(DpError::Input(format!(
+            "3 to {MAX_SOC_POINTS} SOC points are needed, found {soc_points}"
+        )));
+    }
+    limit.check(
+        || describe_solve(input, soc_points),
+        memory_estimate_bytes(input, soc_points),
+    )?;
+    let n = input.n_steps();
+    let m = soc_points;
+    // The window's grid (level 0) and its battery values, reused by every
+    // stage whose feasible interval needs the whole window.
+    let window = StageGrid::new(input, m, 0, 0);
+    let window_columns = window.columns(input);
+    let mut refined: Option<(StageGrid, GridColumns)> = None;
+    let two = input.has_engine_state();
+    // J_k(x) with the engine off (or the only state), and with it on.
+    let mut stages: Vec<Stage> = Vec::with_capacity(n);
+    let mut stages_on: Vec<Stage> = Vec::with_capacity(if two { n } else { 0 });
+    let mut transitions = 0u64;
+    // Stages of one chunk are too short to share.
+    let chunk = kernel_chunk(m, rayon::current_num_threads());
+    let mut controls: Vec<(f64, f64)> = Vec::with_capacity(input.n_controls);
+    Crew::with(m > chunk, |crew| {
+        for k in (0..n).rev() {
+            let next_off = stages.last();
+            let next_on = if two { stages_on.last() } else { next_off };
+            let next_pair = next_off.zip(next_on);
+            let next = |running: bool| Next {
+                stages: next_pair,
+                running,
+            };
+            let reach = match next_off {
+                None => (
+                    input.soc_final_min.max(input.soc_min),
+                    input.soc_final_max.min(input.soc_max),
+                ),
+                Some(stage) => (stage.lo, stage.hi),
+            };
+            let grid = StageGrid::covering(input, k, m, reach);
+            let cols = if grid == window {
+                &window_columns
+            } else {
+                if refined.as_ref().is_none_or(|(g, _)| *g != grid) {
+                    refined = Some((grid, grid.columns(input)));
+                }
+                &refined.as_ref().expect("just set").1
+            };
+            let plain_values = |running: bool| {
+                let mut values = vec![f64::INFINITY; m];
+                crew.for_chunks_mut(&mut values, chunk, |start, out| {
+                    for (j, v) in out.iter_mut().enumerate() {
+                        let i = start + j;
+                        let battery = [cols.v[i], cols.r_dis[i], cols.r_chg[i]];
+                        *v = best_move_with(input, k, cols.x[i], &battery, next(running))
+                            .map_or(f64::INFINITY, |b| b.0);
+                    }
+                });
+                values
+            };
+            // J over the controls with engine state `runs` (all: `None`) into
+            // `values`; `controls` is the solve's buffer for them.
+            let kernel_values = |runs: Option<bool>,
+                                 stage: &Stage,
+                                 controls: &mut Vec<(f64, f64)>,
+                                 values: &mut [f64]| {
+                controls.clear();
+                controls.extend(
+                    (0..input.n_controls)
+                        .filter(|&u| runs.is_none_or(|r| input.engine_runs(k, u) == r))
+                        .filter_map(|u| input.entry(k, u))
+                        .map(|(f, p)| (f * input.dt_s[k], p)),
+                );
+                values.fill(f64::INFINITY);
+                let controls = &controls[..];
+                crew.for_chunks_mut(values, chunk, |start, out| {
+                    let job = KernelJob {
+                        input,
+                        k,
+                        controls,
+                        cols,
+                        start,
+                        next: stage,
+                    };
+                    stage_kernel(&job, out)
+                });
+            };
+            // The last step checks the final window itself.
+            let (values_off, values_on) = match next_pair.filter(|_| !plain) {
+                None if two => (plain_values(false), plain_values(true)),
+                None => (plain_values(false), Vec::new()),
+                Some((off, _)) if !two => {
+                    // The stage's own storage: the only allocation of a step.
+                    let mut values = vec![0.0; m];
+                    kernel_values(None, off, &mut controls, &mut values);
+                    (values, Vec::new())
+                }
+                Some((off, on)) => {
+                    // A: engine-off controls into the off stage; B: engine-on
+                    // controls into the on stage. From an off engine B pays the
+                    // start: J_off = min(A, B + start), J_on = min(A, B).
+                    let (mut j_off, mut j_on) = (vec![0.0; m], vec![0.0; m]);
+                    kernel_values(Some(false), off, &mut controls, &mut j_off);
+                    kernel_values(Some(true), on, &mut controls, &mut j_on);
+                    let start = input.engine_start_g;
+                    for (a, b) in j_off.iter_mut().zip(j_on.iter_mut()) {
+                        (*a, *b) = (a.min(*b + start), a.min(*b));
+                    }
+                    (j_off, j_on)
+                }
+            };
+            transitions += (m * input.n_controls) as u64;
+            let (lo, hi) = interval(input, k, &cols.x, &values_off, next(true));
+            let cost = |x: f64, running: bool| {
+                best_move(input, k, x, next(running)).map_or(f64::INFINITY, |b| b.0)
+            };
+            // An end on a grid point (the whole window, mostly) has its value
+            // already: the kernel equals the plain recursion there, bit for bit.
+            let ends = |running: bool| {
+                let values = if running && two {
+                    &values_on
+                } else {
+                    &values_off
+                };
+                let at = |x: f64| {
+                    if x == cols.x[0] {
+                        values[0]
+                    } else if x == cols.x[m - 1] {
+                        values[m - 1]
+                    } else {
+                        cost(x, running)
+                    }
+                };
+                if lo <= hi {
+                    (at(lo), at(hi))
+                } else {
+                    (f64::INFINITY, f64::INFINITY)
+                }
+            };
+            let (ends_off, ends_on) = (ends(false), two.then(|| ends(true)));
+            let stage_off = Stage::new(&cols.x, values_off, lo, hi, ends_off.0, ends_off.1);
+            let stage_on = ends_on.map(|(a, b)| Stage::new(&cols.x, values_on, lo, hi, a, b));
+            stages.push(stage_off);
+            stages_on.extend(stage_on);
+            observer.on_progress((n - k) as f64 / n as f64 * 0.95);
+        }
+    });
+    stages.reverse();
+    stages_on.reverse();
+    let initial = if two && input.engine_on_initial {
+        &stages_on[0]
+    } else {
+        &stages[0]
+    };
+    let j0 = lookup(initial, input.soc_initial);
+    let (controls, soc) = forward_pass(input, &stages, &stages_on)?;
+    let fuel = controls
+        .iter()
+        .enumerate()
+        .map(|(k, &u)| input.entry(k, u).map_or(0.0, |e| e.0) * input.dt_s[k])
+        .sum();
+    let mut running = input.engine_on_initial;
+    let mut engine_starts = 0;
+    for (k, &u) in controls.iter().enumerate() {
+        let runs = input.engine_runs(k, u);
+        engine_starts += usize::from(runs && !running);
+        running = runs;
+    }
+    observer.on_progress(1.0);
+    Ok(DpSolution {
+        controls,
+        fuel_g: fuel,
+        soc,
+        cost_to_go_initial_g: j0,
+        soc_points: m,
+        transitions,
+        engine_starts,
+        cost_to_go: CostToGo { stages, stages_on },
+    })
+}
+
+/// The most SOC points a solve takes (the stage kernel's indices are i32).
+pub const MAX_SOC_POINTS: usize = 1_000_000;
+
+/// Dead ends the forward pass may back out of, per step.
+const BACKTRACKS_PER_STEP: usize = 64;
+
+/// The forward pass: from the initial SOC, each step re-minimises
+/// ṁ_f·Δt + J_{k+1}(x_{k+1}) at the actual, off-grid SOC. Where the final
+/// window is narrower than a cell, the SOCs that reach it are many short
+/// intervals, and a cell whose two nodes are feasible can hide a gap: a move
+/// into it finds no feasible move at the next step. The pass then backs out
+/// of that move and takes the next best one (depth first, deterministic,
+/// [`BACKTRACKS_PER_STEP`]·N at most); with windows wider than a cell it
+/// never does. Returns the controls and the SOC after each step.
+fn forward_pass(
+    input: &DpInput,
+    stages: &[Stage],
+    stages_on: &[Stage],
+) -> Result<(Vec<usize>, Vec<f64>), DpError> {
+    let n = input.n_steps();
+    let mut xs = Vec::with_capacity(n + 1);
+    xs.push(input.soc_initial);
+    let mut controls: Vec<usize> = Vec::with_capacity(n);
+    let mut dead_ends: Vec<Vec<usize>> = vec![Vec::new(); n];
+    let mut budget = BACKTRACKS_PER_STEP * n;
+    let mut k = 0;
+    while k < n {
+        let x = xs[k];
+        let running = match k {
+            0 => input.engine_on_initial,
+            _ => input.engine_runs(k - 1, controls[k - 1]),
+        };
+        let next = Next::at(stages, stages_on, k + 1, running);
+        let battery = input.battery_at(x);
+        let best = moves(input, k, x, &battery, next)
+            .filter(|m| !dead_ends[k].contains(&m.1))
+            .fold(None, |best: Option<(f64, usize, f64)>, m| {
+                if best.is_none_or(|b| m.0 < b.0) {
+                    Some(m)
+                } else {
+                    best
+                }
+            });
+        match best {
+            Some((_, u, x1)) => {
+                controls.push(u);
+                xs.push(x1);
+                k += 1;
+            }
+            None if k > 0 && budget > 0 => {
+                budget -= 1;
+                dead_ends[k].clear();
+                k -= 1;
+                let u = controls.pop().expect("a control per step taken");
+                xs.pop();
+                dead_ends[k].push(u);
+            }
+            None => {
+                let s = &stages[k];
+                return Err(DpError::Unreachable {
+                    initial: input.soc_initial,
+                    min: input.soc_final_min,
+                    max: input.soc_final_max,
+                    step: k,
+                    lo: s.lo,
+                    hi: s.hi,
+                });
+            }
+        }
+    }
+    xs.remove(0);
+    Ok((controls, xs))
+}

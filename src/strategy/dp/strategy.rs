@@ -1,0 +1,189 @@
+//! DP as a strategy: its parameters, the price of the final SOC and the
+//! plant correction.
+
+use super::input::{DpInput, TerminalCost};
+use super::solve::{solve, solve_within};
+use crate::memory::MemoryLimit;
+use crate::strategy::{Observer, Plan, Problem, Strategy, StrategyError};
+use serde::Serialize;
+
+/// Parameters of the DP strategy.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DpParams {
+    /// SOC grid points over the window.
+    pub soc_points: usize,
+    /// The terminal cost inside the hard final window.
+    #[serde(default)]
+    pub terminal_cost: TerminalSetting,
+    /// g per unit SOC, for `terminal_cost = "fixed"`.
+    #[serde(default)]
+    pub terminal_cost_g_per_soc: Option<f64>,
+    /// Equivalent fuel per engine start \[g\]; above zero the engine state
+    /// becomes a second DP state, so the penalty is charged exactly.
+    #[serde(default)]
+    pub engine_start_g: f64,
+    /// Memory a solve may use \[bytes\]; `None`: [`MemoryLimit::machine`].
+    #[serde(default)]
+    pub max_memory_bytes: Option<u64>,
+}
+
+/// How the DP values the final SOC inside the hard final window.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum TerminalSetting {
+    /// The SOC's marginal fuel value −∂J₀/∂x at the initial SOC, from a
+    /// 101-point pre-solve: the window then rarely binds, and the optimum
+    /// keeps clear of the steps a hard edge puts into the cost-to-go.
+    #[default]
+    Marginal,
+    /// None: the least fuel in the window (the optimum then sits on the
+    /// window's lower edge, where a grid cell costs ≈ 0.1 % of fuel).
+    None,
+    /// `terminal_cost_g_per_soc`.
+    Fixed,
+}
+
+impl DpParams {
+    /// `soc_points` grid points, the final SOC priced at its marginal value.
+    pub fn new(soc_points: usize) -> Self {
+        Self {
+            soc_points,
+            terminal_cost: TerminalSetting::Marginal,
+            terminal_cost_g_per_soc: None,
+            engine_start_g: 0.0,
+            max_memory_bytes: None,
+        }
+    }
+
+    /// Checks the parameters.
+    pub fn validate(&self) -> Result<(), String> {
+        if !(3..=100_001).contains(&self.soc_points) {
+            return Err(format!(
+                "soc_points must be in 3–100001, found {}",
+                self.soc_points
+            ));
+        }
+        if !(self.engine_start_g.is_finite() && (0.0..=100.0).contains(&self.engine_start_g)) {
+            return Err(format!(
+                "engine_start_g must be in 0–100 g, found {}",
+                self.engine_start_g
+            ));
+        }
+        match (self.terminal_cost, self.terminal_cost_g_per_soc) {
+            (TerminalSetting::Fixed, Some(g)) if g.is_finite() && g >= 0.0 => Ok(()),
+            (TerminalSetting::Fixed, Some(g)) => Err(format!(
+                "terminal_cost_g_per_soc must be finite and ≥ 0, found {g}"
+            )),
+            (TerminalSetting::Fixed, None) => {
+                Err("terminal_cost = \"fixed\" needs terminal_cost_g_per_soc".into())
+            }
+            (_, Some(_)) => {
+                Err("terminal_cost_g_per_soc is only read with terminal_cost = \"fixed\"".into())
+            }
+            _ => Ok(()),
+        }
+    }
+}
+
+/// Grid points of the pre-solve that prices the final SOC.
+const PRICING_POINTS: usize = 101;
+
+/// The SOC's marginal fuel value at x₀ \[g per unit SOC\], −∂J₀/∂x by a
+/// central difference of two pre-solve cells (one-sided at a window edge);
+/// `None` where J₀ is not finite on both sides.
+pub fn marginal_soc_value(input: &DpInput, observer: &mut dyn Observer) -> Option<f64> {
+    // Priced without a terminal cost: copy the problem only when it has one.
+    let unpriced;
+    let input = if input.terminal == TerminalCost::NONE {
+        input
+    } else {
+        unpriced = DpInput {
+            terminal: TerminalCost::NONE,
+            ..input.clone()
+        };
+        &unpriced
+    };
+    let sol = solve(input, PRICING_POINTS, observer).ok()?;
+    sol.initial_gradient(input).map(|g| (-g).max(0.0))
+}
+
+/// The DP strategy.
+pub struct Dp {
+    /// Preset name.
+    pub name: String,
+    /// Parameters.
+    pub params: DpParams,
+}
+
+impl Strategy for Dp {
+    fn name(&self) -> &str {
+        &self.name
+    }
+
+    fn limit_memory(&mut self, bytes: u64) {
+        self.params.max_memory_bytes = Some(bytes);
+    }
+
+    fn is_optimum(&self) -> bool {
+        true
+    }
+
+    /// Prices the final SOC ([`TerminalSetting`]), solves the embedded
+    /// problem, then checks the plan on the plant: the plant (RC branches,
+    /// its own losses) ends a little off the embedded final SOC, so when it
+    /// misses the target window the embedded window is shifted by the
+    /// measured offset and the DP solved again (at most [`PLANT_CORRECTIONS`]
+    /// times; the solves are counted in `iterations`). `costate0` reports
+    /// ∂J₀/∂x, the DP's counterpart of PMP's λ(0).
+    fn plan(&self, problem: &Problem, observer: &mut dyn Observer) -> Result<Plan, StrategyError> {
+        let mut input = DpInput::from_problem(problem)?;
+        input.engine_start_g = self.params.engine_start_g;
+        let limit = MemoryLimit::or_machine(self.params.max_memory_bytes);
+        let (lo_limit, hi_limit) = (input.soc_min, input.soc_max);
+        let (target, tol) = (problem.soc_target, problem.soc_tolerance);
+        let price = match self.params.terminal_cost {
+            TerminalSetting::None => None,
+            TerminalSetting::Fixed => self.params.terminal_cost_g_per_soc,
+            TerminalSetting::Marginal => marginal_soc_value(&input, &mut crate::strategy::Silent),
+        };
+        let terminal = |reference: f64| match price {
+            Some(g) => TerminalCost {
+                soc_reference: reference,
+                deficit_g_per_soc: g,
+                surplus_g_per_soc: g,
+            },
+            None => TerminalCost::NONE,
+        };
+        input.terminal = terminal(target);
+        let mut evaluations = 0;
+        let mut solves = 0;
+        loop {
+            let sol = solve_within(&input, self.params.soc_points, limit, observer)?;
+            solves += 1;
+            evaluations += sol.transitions;
+            let embedded_final = *sol.soc.last().expect("at least one step");
+            let plant_final = crate::strategy::ecms::plant_soc_final(problem, &sol.controls)?;
+            let miss = plant_final - target;
+            if miss.abs() <= tol || solves > PLANT_CORRECTIONS {
+                let gradient = sol.initial_gradient(&input);
+                return Ok(Plan {
+                    controls: sol.controls,
+                    equivalence_factor: None,
+                    costate0: gradient,
+                    iterations: Some(solves),
+                    evaluations,
+                    convex: None,
+                });
+            }
+            // Plant ≈ embedded + offset: aim the embedded final SOC at target − offset.
+            let shift = embedded_final - plant_final;
+            input.soc_final_min = (target - tol + shift).max(lo_limit);
+            input.soc_final_max = (target + tol + shift).min(hi_limit);
+            input.terminal = terminal(target + shift);
+        }
+    }
+}
+
+/// Extra DP solves allowed to bring the plant's final SOC into the window.
+pub const PLANT_CORRECTIONS: usize = 3;
