@@ -19,6 +19,116 @@ use serde::Serialize;
 
 use super::map::{Map1, MapError};
 
+/// Resistances below this \[Ω\] are an ideal source: I = P/V (the dropped
+/// term, 4RP/V², is < 1e-8 of the current at this R for any P a vehicle
+/// battery sees).
+pub const R_IDEAL_OHM: f64 = 1e-9;
+
+/// Relative slack of the current limits and the voltage window, for the
+/// round-off of a request that sits exactly on a limit.
+pub const LIMIT_SLACK: f64 = 1e-12;
+
+/// The zero-RC current \[A\] (2.37) at open-circuit voltage `v` \[V\],
+/// resistance `r` \[Ω\] and terminal power `p` \[W\] (positive = discharge):
+/// the smaller root of P = V·I − R·I² (2.36), I = (V − √(V² − 4RP))·h with
+/// `h` = 1/(2R) given (DP's stage kernel keeps it per grid point); NaN where
+/// V² < 4RP (no real root); P/V below [`R_IDEAL_OHM`]. Its absolute round-off,
+/// ≈ ulp(V)/(2R) ≈ 1e-13 A at 0.1 Ω, is far below anything a SOC grid resolves.
+#[inline(always)]
+pub fn zero_rc_current(v: f64, r: f64, h: f64, p: f64) -> f64 {
+    if r >= R_IDEAL_OHM {
+        (v - (v * v - 4.0 * r * p).sqrt()) * h
+    } else {
+        p / v
+    }
+}
+
+/// The constants of the zero-RC step that every strategy, DP's stage kernel,
+/// the convex program's data and the `.npz` share: with V_oc and R_0 at the
+/// step's SOC, the current is [`zero_rc_current`], it is feasible when
+/// [`Self::allows`] it, and the next SOC is [`Self::next_soc`] ((2.33) over
+/// the step, the current held).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct ZeroRcStep {
+    /// Q_nom \[Ah\].
+    pub capacity_ah: f64,
+    /// η_c ∈ (0, 1].
+    pub coulombic_efficiency_charge: f64,
+    /// η_d ∈ (0, 1].
+    pub coulombic_efficiency_discharge: f64,
+    /// Largest discharge current \[A\] (∞: none).
+    pub current_max_discharge_a: f64,
+    /// Largest charge current, a magnitude \[A\] (∞: none).
+    pub current_max_charge_a: f64,
+    /// Terminal-voltage window \[V\] (0 and ∞: none).
+    pub voltage_min_v: f64,
+    /// Terminal-voltage window \[V\].
+    pub voltage_max_v: f64,
+}
+
+/// [`ZeroRcStep`]'s limits with their slack, as a step checks them.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ZeroRcLimits {
+    /// Largest current \[A\].
+    pub current_max_a: f64,
+    /// Most negative current \[A\].
+    pub current_min_a: f64,
+    /// Lowest terminal voltage \[V\].
+    pub voltage_min_v: f64,
+    /// Highest terminal voltage \[V\].
+    pub voltage_max_v: f64,
+}
+
+impl ZeroRcLimits {
+    /// Current `i` through `r` at open-circuit voltage `v` keeps the current
+    /// limits and the terminal-voltage window; `false` for a NaN current. `&`,
+    /// not `&&`: no branches, as in DP's vectorised kernel.
+    #[inline(always)]
+    pub fn allows(&self, v: f64, r: f64, i: f64) -> bool {
+        let terminal = v - r * i;
+        (i <= self.current_max_a)
+            & (i >= self.current_min_a)
+            & (terminal >= self.voltage_min_v)
+            & (terminal <= self.voltage_max_v)
+    }
+}
+
+impl ZeroRcStep {
+    /// The limits with their [`LIMIT_SLACK`].
+    pub fn limits(&self) -> ZeroRcLimits {
+        ZeroRcLimits {
+            current_max_a: self.current_max_discharge_a * (1.0 + LIMIT_SLACK),
+            current_min_a: -self.current_max_charge_a * (1.0 + LIMIT_SLACK),
+            voltage_min_v: self.voltage_min_v * (1.0 - LIMIT_SLACK),
+            voltage_max_v: self.voltage_max_v * (1.0 + LIMIT_SLACK),
+        }
+    }
+
+    /// Δt/(3600·Q_nom) \[1/A\]: the SOC one ampere moves over `dt_s`.
+    #[inline(always)]
+    pub fn soc_per_amp(&self, dt_s: f64) -> f64 {
+        dt_s / (3600.0 * self.capacity_ah)
+    }
+
+    /// The coulombic factor of a current of the sign of `p` (2.33): η_c when
+    /// charging (p < 0), 1/η_d otherwise.
+    #[inline(always)]
+    pub fn coulombic_factor(&self, p: f64) -> f64 {
+        if p < 0.0 {
+            self.coulombic_efficiency_charge
+        } else {
+            1.0 / self.coulombic_efficiency_discharge
+        }
+    }
+
+    /// SOC after current `i` over a step with [`Self::soc_per_amp`] `c` and
+    /// [`Self::coulombic_factor`] `eta`: x − η·I·c.
+    #[inline(always)]
+    pub fn next_soc(x: f64, i: f64, eta: f64, c: f64) -> f64 {
+        x - eta * i * c
+    }
+}
+
 /// One RC branch of a cell (2.35).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct RcBranch {
@@ -251,6 +361,25 @@ impl Battery {
         )
     }
 
+    /// The SOCs of every table's points within [`Self::soc_range`], sorted:
+    /// between two of them V_oc and both R_0 are linear, so a table on these
+    /// points (DP's, the `.npz`'s) is the pack's own.
+    pub fn table_breakpoints(&self) -> Vec<f64> {
+        let (lo, hi) = self.soc_range();
+        let mut points: Vec<f64> = [
+            &self.voc_cell,
+            &self.r0_discharge_cell,
+            &self.r0_charge_cell,
+        ]
+        .iter()
+        .flat_map(|m| m.axis().values().iter().copied())
+        .filter(|&x| x >= lo && x <= hi)
+        .collect();
+        points.sort_by(f64::total_cmp);
+        points.dedup();
+        points
+    }
+
     fn table(&self, m: &Map1, soc: f64) -> Result<f64, BatteryLimit> {
         m.eval(soc).map_err(|e| BatteryLimit::Soc {
             soc,
@@ -297,14 +426,24 @@ impl Battery {
         )
     }
 
+    /// The pack's zero-RC step constants (shared with DP and the `.npz`).
+    pub fn zero_rc(&self) -> ZeroRcStep {
+        let (voltage_min_v, voltage_max_v) = self.voltage_window_v();
+        ZeroRcStep {
+            capacity_ah: self.capacity_ah(),
+            coulombic_efficiency_charge: self.coulombic_efficiency_charge,
+            coulombic_efficiency_discharge: self.coulombic_efficiency_discharge,
+            current_max_discharge_a: self.current_max_discharge_a,
+            current_max_charge_a: self.current_max_charge_a,
+            voltage_min_v,
+            voltage_max_v,
+        }
+    }
+
     /// dSOC/dt \[1/s\] for current I (2.33).
     pub fn soc_rate(&self, current_a: f64) -> f64 {
-        let q = self.capacity_c();
-        if current_a > 0.0 {
-            -current_a / (self.coulombic_efficiency_discharge * q)
-        } else {
-            -self.coulombic_efficiency_charge * current_a / q
-        }
+        let step = self.zero_rc();
+        -step.coulombic_factor(current_a) * current_a * step.soc_per_amp(1.0)
     }
 
     /// Current for terminal power P with effective source voltage `v` and
@@ -324,35 +463,34 @@ impl Battery {
         r: f64,
         power_w: f64,
     ) -> Result<(f64, Option<BatteryLimit>), BatteryLimit> {
-        let disc = v * v - 4.0 * r * power_w;
-        if disc < 0.0 {
+        let i = zero_rc_current(v, r, 0.5 / r, power_w);
+        if i.is_nan() {
             return Err(BatteryLimit::NotDeliverable {
                 power_w,
                 max_w: v * v / (4.0 * r),
             });
         }
-        // (v − √disc)/(2r), written to avoid cancellation for small P.
-        let i = 2.0 * power_w / (v + disc.sqrt());
+        let limits = self.zero_rc().limits();
         let terminal = v - r * i;
-        let (lo, hi) = self.voltage_window_v();
-        let violation = if i > self.current_max_discharge_a * (1.0 + 1e-12) {
+        let violation = if limits.allows(v, r, i) {
+            None
+        } else if i > limits.current_max_a {
             Some(BatteryLimit::Current {
                 current_a: i,
                 limit_a: self.current_max_discharge_a,
             })
-        } else if i < -self.current_max_charge_a * (1.0 + 1e-12) {
+        } else if i < limits.current_min_a {
             Some(BatteryLimit::Current {
                 current_a: i,
                 limit_a: -self.current_max_charge_a,
             })
-        } else if terminal < lo * (1.0 - 1e-12) || terminal > hi * (1.0 + 1e-12) {
+        } else {
+            let (min_v, max_v) = self.voltage_window_v();
             Some(BatteryLimit::Voltage {
                 voltage_v: terminal,
-                min_v: lo,
-                max_v: hi,
+                min_v,
+                max_v,
             })
-        } else {
-            None
         };
         Ok((i, violation))
     }
@@ -376,11 +514,13 @@ impl Battery {
         let v = self.open_circuit_v(soc)?;
         let r = self.r0_ohm(soc, power_w > 0.0)?;
         let i = self.current_for(v, r, power_w)?;
+        let step = self.zero_rc();
+        let eta = step.coulombic_factor(power_w);
         Ok(BatteryStep {
             current_a: i,
             voltage_v: v - r * i,
             open_circuit_v: v,
-            soc_next: soc + self.soc_rate(i) * dt_s,
+            soc_next: ZeroRcStep::next_soc(soc, i, eta, step.soc_per_amp(dt_s)),
             loss_j: r * i * i * dt_s,
         })
     }

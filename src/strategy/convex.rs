@@ -175,6 +175,8 @@ struct BatteryModel {
     rho_dis: f64,
     rho_chg: f64,
     eta_chg: f64,
+    /// η_d: a discharge of chemical power P takes P/η_d from the stored energy.
+    eta_dis: f64,
     p_dis_max_kw: f64,
     p_chg_max_kw: f64,
     soc_min: f64,
@@ -359,7 +361,7 @@ fn solve_scaled(
         } else {
             put(row, sigma, -battery.kj_per_soc * soc0);
         }
-        put(row, pp(k), dt_k);
+        put(row, pp(k), dt_k / battery.eta_dis);
         put(row, pm(k), -battery.eta_chg * dt_k);
         b.push(0.0);
         row += 1;
@@ -538,13 +540,24 @@ impl Convex {
             pack.r0_ohm(x, discharging)
                 .map_err(|e| StrategyError::Search(format!("battery at SOC {x}: {e}")))
         };
+        // The currents the zero-RC step allows at V_oc: the current limits and
+        // the terminal-voltage window (ZeroRcStep), as chemical powers V_oc·I.
+        let (r_dis, r_chg) = (r(true)?, r(false)?);
+        let (v_min, v_max) = pack.voltage_window_v();
+        let i_dis = pack
+            .current_max_discharge_a
+            .min(((v - v_min) / r_dis).max(0.0));
+        let i_chg = pack
+            .current_max_charge_a
+            .min(((v_max - v) / r_chg).max(0.0));
         Ok(BatteryModel {
             kj_per_soc: 3.6 * pack.capacity_ah() * v,
-            rho_dis: 1000.0 * r(true)? / (v * v),
-            rho_chg: 1000.0 * r(false)? / (v * v),
+            rho_dis: 1000.0 * r_dis / (v * v),
+            rho_chg: 1000.0 * r_chg / (v * v),
             eta_chg: pack.coulombic_efficiency_charge,
-            p_dis_max_kw: v * pack.current_max_discharge_a / 1000.0,
-            p_chg_max_kw: v * pack.current_max_charge_a / 1000.0,
+            eta_dis: pack.coulombic_efficiency_discharge,
+            p_dis_max_kw: v * i_dis / 1000.0,
+            p_chg_max_kw: v * i_chg / 1000.0,
             soc_min: b.soc_min,
             soc_max: b.soc_max,
         })
@@ -811,6 +824,7 @@ mod tests {
             rho_dis: rho,
             rho_chg: rho,
             eta_chg: 1.0,
+            eta_dis: 1.0,
             p_dis_max_kw: 1e3,
             p_chg_max_kw: 1e3,
             soc_min: 0.0,

@@ -35,16 +35,32 @@ const SCALARS: [&str; 9] = [
     "soc_final_max",
 ];
 
-/// Optional 0-d scalars (the terminal cost; absent = none).
-const OPTIONAL_SCALARS: [&str; 3] = [
-    "terminal_soc_reference",
-    "terminal_deficit_g_per_soc",
-    "terminal_surplus_g_per_soc",
+/// Optional 0-d scalars, each with the value an absent one takes: the
+/// terminal cost (none), the engine state (none), the battery's η_d (1) and
+/// terminal-voltage window (none).
+const OPTIONAL_SCALARS: [(&str, f64); 8] = [
+    ("terminal_soc_reference", 0.0),
+    ("terminal_deficit_g_per_soc", 0.0),
+    ("terminal_surplus_g_per_soc", 0.0),
+    ("engine_start_g", 0.0),
+    ("engine_on_initial", 0.0),
+    ("coulombic_efficiency_discharge", 1.0),
+    ("voltage_min_v", 0.0),
+    ("voltage_max_v", f64::INFINITY),
 ];
 
-fn optional_scalars(input: &DpInput) -> [f64; 3] {
+fn optional_scalars(input: &DpInput) -> [f64; 8] {
     let t = &input.terminal;
-    [t.soc_reference, t.deficit_g_per_soc, t.surplus_g_per_soc]
+    [
+        t.soc_reference,
+        t.deficit_g_per_soc,
+        t.surplus_g_per_soc,
+        input.engine_start_g,
+        f64::from(u8::from(input.engine_on_initial)),
+        input.coulombic_efficiency_discharge,
+        input.voltage_min_v,
+        input.voltage_max_v,
+    ]
 }
 
 fn scalars(input: &DpInput) -> [f64; 9] {
@@ -97,8 +113,9 @@ pub fn write(input: &DpInput, path: &Path) -> Result<(), NpzError> {
         npz.add_array("engine_on", &flags)
             .map_err(|e| fail(format!("engine_on: {e}")))?;
     }
+    let optional = OPTIONAL_SCALARS.iter().map(|(name, _)| name);
     let all = SCALARS.iter().zip(scalars(input));
-    for (name, value) in all.chain(OPTIONAL_SCALARS.iter().zip(optional_scalars(input))) {
+    for (name, value) in all.chain(optional.zip(optional_scalars(input))) {
         npz.add_array(*name, &Array0::from_elem((), value))
             .map_err(|e| fail(format!("{name}: {e}")))?;
     }
@@ -247,8 +264,8 @@ pub fn read(path: &Path) -> Result<DpInput, NpzError> {
             .iter()
             .any(|n| n == name || *n == format!("{name}.npy"))
     };
-    let mut optional = [0.0; 5];
-    for (name, slot) in OPTIONAL_SCALARS.iter().zip(optional.iter_mut()) {
+    let mut optional = OPTIONAL_SCALARS.map(|(_, absent)| absent);
+    for ((name, _), slot) in OPTIONAL_SCALARS.iter().zip(optional.iter_mut()) {
         if has(name) {
             let a: Array0<f64> = npz
                 .by_name(name)
@@ -262,6 +279,9 @@ pub fn read(path: &Path) -> Result<DpInput, NpzError> {
         surplus_g_per_soc,
         engine_start_g,
         engine_on_initial,
+        coulombic_efficiency_discharge,
+        voltage_min_v,
+        voltage_max_v,
     ] = optional;
     let engine_on: Vec<bool> = if has("engine_on") {
         let a: Array2<f64> = npz
@@ -291,6 +311,9 @@ pub fn read(path: &Path) -> Result<DpInput, NpzError> {
         r_charge_ohm,
         capacity_ah,
         coulombic_efficiency_charge,
+        coulombic_efficiency_discharge,
+        voltage_min_v,
+        voltage_max_v,
         current_max_discharge_a,
         current_max_charge_a,
         soc_min,

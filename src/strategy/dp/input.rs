@@ -2,6 +2,7 @@
 //! control, the battery's tables, the SOC windows, the terminal cost.
 
 use super::moves::battery_current;
+use crate::components::battery::ZeroRcStep;
 use crate::strategy::{Problem, StrategyError};
 use serde::Serialize;
 
@@ -28,6 +29,12 @@ pub struct DpInput {
     pub capacity_ah: f64,
     /// η_c.
     pub coulombic_efficiency_charge: f64,
+    /// η_d (1 in `.npz` files that do not give it).
+    pub coulombic_efficiency_discharge: f64,
+    /// Terminal-voltage window \[V\] (0 and ∞ in `.npz` files that do not give it).
+    pub voltage_min_v: f64,
+    /// Terminal-voltage window \[V\].
+    pub voltage_max_v: f64,
     /// Discharge current limit \[A\].
     pub current_max_discharge_a: f64,
     /// Charge current limit (magnitude) \[A\].
@@ -101,10 +108,7 @@ impl DpInput {
     pub fn from_problem(problem: &Problem) -> Result<Self, StrategyError> {
         let b = problem.require_battery("DP")?;
         let pack = &b.pack;
-        let (lo, hi) = pack.soc_range();
-        let soc_axis: Vec<f64> = (0..=100)
-            .map(|i| lo + (hi - lo) * f64::from(i) / 100.0)
-            .collect();
+        let soc_axis = pack.table_breakpoints();
         let voc_v = soc_axis
             .iter()
             .map(|&x| pack.open_circuit_v(x).unwrap_or(f64::NAN))
@@ -129,6 +133,9 @@ impl DpInput {
             r_charge_ohm,
             capacity_ah: pack.capacity_ah(),
             coulombic_efficiency_charge: pack.coulombic_efficiency_charge,
+            coulombic_efficiency_discharge: pack.coulombic_efficiency_discharge,
+            voltage_min_v: pack.voltage_window_v().0,
+            voltage_max_v: pack.voltage_window_v().1,
             current_max_discharge_a: pack.current_max_discharge_a,
             current_max_charge_a: pack.current_max_charge_a,
             soc_min: b.soc_min,
@@ -257,6 +264,20 @@ impl DpInput {
         {
             return Err("capacity must be positive and η_c in (0, 1]".into());
         }
+        if !(self.coulombic_efficiency_discharge > 0.0
+            && self.coulombic_efficiency_discharge <= 1.0)
+        {
+            return Err(format!(
+                "η_d must be in (0, 1], found {}",
+                self.coulombic_efficiency_discharge
+            ));
+        }
+        if !(self.voltage_min_v >= 0.0 && self.voltage_min_v < self.voltage_max_v) {
+            return Err(format!(
+                "the terminal-voltage window must be 0 ≤ min < max, found {} and {} V",
+                self.voltage_min_v, self.voltage_max_v
+            ));
+        }
         if !self.engine_on.is_empty() && self.engine_on.len() != n * self.n_controls {
             return Err(format!(
                 "engine_on must have {n} × {} entries, found {}",
@@ -301,22 +322,36 @@ impl DpInput {
         ]
     }
 
-    /// [`Self::step`] with the battery values at x given ([`Self::battery_at`]).
+    /// The battery's zero-RC step constants, as the component defines them.
+    pub fn zero_rc(&self) -> ZeroRcStep {
+        ZeroRcStep {
+            capacity_ah: self.capacity_ah,
+            coulombic_efficiency_charge: self.coulombic_efficiency_charge,
+            coulombic_efficiency_discharge: self.coulombic_efficiency_discharge,
+            current_max_discharge_a: self.current_max_discharge_a,
+            current_max_charge_a: self.current_max_charge_a,
+            voltage_min_v: self.voltage_min_v,
+            voltage_max_v: self.voltage_max_v,
+        }
+    }
+
+    /// [`Self::step`] with the battery values at x given ([`Self::battery_at`]):
+    /// the component's zero-RC step ([`ZeroRcStep`]) on the interpolated tables.
     #[inline]
     pub(super) fn step_with(&self, k: usize, x: f64, p: f64, battery: &[f64; 3]) -> Option<f64> {
         let [v, r_dis, r_chg] = *battery;
         let r = if p > 0.0 { r_dis } else { r_chg };
         let i = battery_current(v, r, 0.5 / r, p);
-        // NaN (no real root) fails both comparisons.
-        if !(i <= self.current_max_discharge_a && i >= -self.current_max_charge_a) {
-            return None;
-        }
-        let eta = if i < 0.0 {
-            self.coulombic_efficiency_charge
-        } else {
-            1.0
-        };
-        Some(x - eta * i * (self.dt_s[k] / (3600.0 * self.capacity_ah)))
+        let step = self.zero_rc();
+        // A NaN current (no real root) fails every comparison.
+        step.limits().allows(v, r, i).then(|| {
+            ZeroRcStep::next_soc(
+                x,
+                i,
+                step.coulombic_factor(p),
+                step.soc_per_amp(self.dt_s[k]),
+            )
+        })
     }
 
     #[inline]

@@ -5,6 +5,7 @@ use super::grid::GridColumns;
 use super::input::DpInput;
 use super::moves::battery_current;
 use super::stage::{EPS, SNAP, Stage};
+use crate::components::battery::{ZeroRcLimits, ZeroRcStep};
 
 /// One call of the stage kernel: step k's feasible controls (stage cost
 /// ṁ_f·Δt \[g\], battery power \[W\]), the grid's columns from point
@@ -81,26 +82,29 @@ pub(super) fn stage_kernel_avx2<const IDEAL: bool>(job: &KernelJob, out: &mut [f
     stage_kernel_body::<IDEAL>(job, out)
 }
 
-/// The per-stage constants of the kernel.
+/// The per-stage constants of the kernel: the component's zero-RC step
+/// ([`ZeroRcStep`]) and the successor window.
 struct KernelConstants {
-    /// Δt_k / (3600·Q) \[1/A\].
-    pub(super) c: f64,
+    /// Δt_k / (3600·Q) \[1/A\] ([`ZeroRcStep::soc_per_amp`]).
+    c: f64,
     /// Successor window with its slack.
     x_min: f64,
     x_max: f64,
-    /// Current limits \[A\] (charge negative).
-    imax: f64,
-    imin: f64,
+    /// The battery's step, for the coulombic factor of each control.
+    step: ZeroRcStep,
+    /// Its current and voltage limits with their slack.
+    limits: ZeroRcLimits,
 }
 
 impl KernelConstants {
-    pub(super) fn new(input: &DpInput, k: usize, next: &Stage) -> Self {
+    fn new(input: &DpInput, k: usize, next: &Stage) -> Self {
+        let step = input.zero_rc();
         Self {
-            c: input.dt_s[k] / (3600.0 * input.capacity_ah),
+            c: step.soc_per_amp(input.dt_s[k]),
             x_min: (input.soc_min - EPS).max(next.lo - EPS),
             x_max: (input.soc_max + EPS).min(next.hi + EPS),
-            imax: input.current_max_discharge_a,
-            imin: -input.current_max_charge_a,
+            step,
+            limits: step.limits(),
         }
     }
 }
@@ -130,8 +134,8 @@ fn stage_kernel_span<const IDEAL: bool>(job: &KernelJob, out: &mut [f64], from: 
         c,
         x_min,
         x_max,
-        imax,
-        imin,
+        step,
+        limits,
     } = KernelConstants::new(input, k, next);
     let nodes = &next.nodes[..];
     let m = nodes.len();
@@ -146,11 +150,7 @@ fn stage_kernel_span<const IDEAL: bool>(job: &KernelJob, out: &mut [f64], from: 
             (&cols.r_chg[start..end], &cols.h_chg[start..end])
         };
         let (rs, hs) = (&rs[from..], &hs[from..]);
-        let eta = if p < 0.0 {
-            input.coulombic_efficiency_charge
-        } else {
-            1.0
-        };
+        let eta = step.coulombic_factor(p);
         for (j, best) in out.iter_mut().enumerate() {
             let (x, v, r, h) = (xs[j], vs[j], rs[j], hs[j]);
             let i = if IDEAL {
@@ -158,9 +158,9 @@ fn stage_kernel_span<const IDEAL: bool>(job: &KernelJob, out: &mut [f64], from: 
             } else {
                 (v - (v * v - 4.0 * r * p).sqrt()) * h
             };
-            let x1 = x - eta * i * c;
+            let x1 = ZeroRcStep::next_soc(x, i, eta, c);
             // `&`, not `&&`: no branches. A NaN (no real root) fails every compare.
-            let ok = (i <= imax) & (i >= imin) & (x1 >= x_min) & (x1 <= x_max);
+            let ok = limits.allows(v, r, i) & (x1 >= x_min) & (x1 <= x_max);
             // `interpolate`, as selects.
             let xc = if x1 < lo { lo } else { x1 };
             let xc = if xc > hi { hi } else { xc };
@@ -218,15 +218,17 @@ pub(super) fn stage_kernel_avx512(job: &KernelJob, out: &mut [f64]) {
         c,
         x_min,
         x_max,
-        imax,
-        imin,
+        step,
+        limits,
     } = KernelConstants::new(input, k, next);
     let nodes = &next.nodes[..];
     let m = nodes.len();
     let (g0, inv_dx, lo, hi) = (next.origin, next.inv_dx, next.lo, next.hi);
     let (xs, vs) = (&cols.x[start..end], &cols.v[start..end]);
     let splat = _mm512_set1_pd;
-    let (four, c_v, imax_v, imin_v) = (splat(4.0), splat(c), splat(imax), splat(imin));
+    let (four, c_v) = (splat(4.0), splat(c));
+    let (imax_v, imin_v) = (splat(limits.current_max_a), splat(limits.current_min_a));
+    let (vmin_v, vmax_v) = (splat(limits.voltage_min_v), splat(limits.voltage_max_v));
     let (x_min_v, x_max_v, lo_v, hi_v) = (splat(x_min), splat(x_max), splat(lo), splat(hi));
     let (g0_v, inv_dx_v, zero, inf) = (splat(g0), splat(inv_dx), splat(0.0), splat(f64::INFINITY));
     let (snap_lo, snap_hi) = (splat(SNAP), splat(1.0 - SNAP));
@@ -238,11 +240,7 @@ pub(super) fn stage_kernel_avx512(job: &KernelJob, out: &mut [f64]) {
         } else {
             (&cols.r_chg[start..end], &cols.h_chg[start..end])
         };
-        let eta = if p < 0.0 {
-            input.coulombic_efficiency_charge
-        } else {
-            1.0
-        };
+        let eta = step.coulombic_factor(p);
         let (p_v, eta_v, cost_v) = (splat(p), splat(eta), splat(cost));
         for j in (0..full).step_by(8) {
             // SAFETY: j + 8 ≤ full ≤ n = the length of out and of every column
@@ -260,8 +258,13 @@ pub(super) fn stage_kernel_avx512(job: &KernelJob, out: &mut [f64]) {
                 );
                 let i = _mm512_mul_pd(_mm512_sub_pd(v, _mm512_sqrt_pd(disc)), h);
                 let x1 = _mm512_sub_pd(x, _mm512_mul_pd(_mm512_mul_pd(eta_v, i), c_v));
+                // ZeroRcLimits::allows: the current limits, then the terminal
+                // voltage v − r·i against its window.
+                let terminal = _mm512_sub_pd(v, _mm512_mul_pd(r, i));
                 let ok = _mm512_cmp_pd_mask::<_CMP_LE_OQ>(i, imax_v);
                 let ok = _mm512_mask_cmp_pd_mask::<_CMP_GE_OQ>(ok, i, imin_v);
+                let ok = _mm512_mask_cmp_pd_mask::<_CMP_GE_OQ>(ok, terminal, vmin_v);
+                let ok = _mm512_mask_cmp_pd_mask::<_CMP_LE_OQ>(ok, terminal, vmax_v);
                 let ok = _mm512_mask_cmp_pd_mask::<_CMP_GE_OQ>(ok, x1, x_min_v);
                 let ok = _mm512_mask_cmp_pd_mask::<_CMP_LE_OQ>(ok, x1, x_max_v);
                 // max(a, b) = a > b ? a : b and min(a, b) = a < b ? a : b,

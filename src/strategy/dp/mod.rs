@@ -4,9 +4,11 @@
 //! The problem is the one-state problem of the stage table ([`DpInput`]):
 //! per step k and control u a fuel rate and a battery terminal power (NaN
 //! where infeasible); the battery moves the SOC x by the zero-RC model at x —
-//! V = V_oc(x), R = R_dis(x) or R_chg(x), I = (V − √(V² − 4RP))/(2R),
-//! infeasible if the discriminant is negative or the current exceeds its
-//! limits, x_{k+1} = x − η·I·Δt_k/(3600·Q), η = η_c when charging, else 1 —
+//! the component's step ([`ZeroRcStep`](crate::components::battery::ZeroRcStep)):
+//! V = V_oc(x), R = R_dis(x) or R_chg(x), I = (V − √(V² − 4RP))/(2R) (2.37),
+//! infeasible if the discriminant is negative, the current exceeds its
+//! limits or the terminal voltage V − R·I leaves its window,
+//! x_{k+1} = x − η·I·Δt_k/(3600·Q), η = η_c when charging, else 1/η_d (2.33) —
 //! and must stay in \[SOC_min, SOC_max\] at every step and end in the final
 //! window \[x_f,min, x_f,max\].
 //!

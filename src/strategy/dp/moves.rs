@@ -2,30 +2,11 @@
 //! (seed (2.36)–(2.37)), the next SOC, and the best move against J_{k+1};
 //! the feasible interval's ends by bisection.
 
+pub(super) use crate::components::battery::{R_IDEAL_OHM, zero_rc_current as battery_current};
+
 use super::input::DpInput;
 use super::stage::{EPS, Stage, lookup};
 
-/// Resistances below this \[Ω\] are an ideal source: I = P/V (the dropped
-/// term, 4RP/V², is < 1e-8 of the current at this R for any P a vehicle
-/// battery sees).
-pub(super) const R_IDEAL_OHM: f64 = 1e-9;
-
-/// The current \[A\] a battery with open-circuit voltage `v` \[V\] and
-/// internal resistance `r` \[Ω\] delivers at terminal power `p` \[W\]
-/// (positive = discharge): the smaller root of P = V·I − R·I² (seed (2.36)),
-/// I = (V − √(V² − 4RP)) / (2R) (2.37),
-/// with `h` = 1/(2R) given (the stage kernel keeps it per grid point and so
-/// needs no division); NaN where V² < 4RP (no real root). Below
-/// [`R_IDEAL_OHM`]: P/V. The absolute round-off, ≈ ulp(V)/(2R) ≈ 1e-13 A
-/// at 0.1 Ω, is far below anything a SOC grid resolves.
-#[inline(always)]
-pub(super) fn battery_current(v: f64, r: f64, h: f64, p: f64) -> f64 {
-    if r >= R_IDEAL_OHM {
-        (v - (v * v - 4.0 * r * p).sqrt()) * h
-    } else {
-        p / v
-    }
-}
 /// What a move from step k lands in: the final window after the last step
 /// (`stages: None`), else step k+1's cost-to-go for the engine off and on
 /// (the same stage twice without an engine state); and whether the engine

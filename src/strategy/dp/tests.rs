@@ -39,6 +39,9 @@ fn tiny(final_window: (f64, f64)) -> DpInput {
         r_charge_ohm: vec![0.0, 0.0],
         capacity_ah: 1.0,
         coulombic_efficiency_charge: 1.0,
+        coulombic_efficiency_discharge: 1.0,
+        voltage_min_v: 0.0,
+        voltage_max_v: f64::INFINITY,
         current_max_discharge_a: 1e6,
         current_max_charge_a: 1e6,
         soc_min: 0.2,
@@ -292,6 +295,11 @@ fn every_kernel_variant_equals_the_baseline_bit_for_bit() {
     let half = ideal.soc_axis.len() / 2;
     ideal.r_discharge_ohm[..half].fill(0.0);
     ideal.r_charge_ohm[..half].fill(0.0);
+    // η_d < 1 and a terminal-voltage window that binds (the pack's V_oc is
+    // 235–256 V over the SOC window).
+    let mut windowed = input.clone();
+    windowed.coulombic_efficiency_discharge = 0.98;
+    (windowed.voltage_min_v, windowed.voltage_max_v) = (232.0, 258.0);
     let window = |m: usize| -> Vec<f64> {
         (0..m)
             .map(|i| input.soc_min + (input.soc_max - input.soc_min) * i as f64 / (m - 1) as f64)
@@ -306,10 +314,16 @@ fn every_kernel_variant_equals_the_baseline_bit_for_bit() {
     );
     let next = Stage::new(&coarse, values, lo, hi, 5.0, 0.1);
     let k = input.n_steps() / 2;
+    let p2 = input.clone();
     for (label, input, grid) in [
         ("p2", &input, coarse.clone()),
         ("p2, a finer stage grid", &input, window(2 * m - 1)),
         ("ideal over half the axis", &ideal, coarse.clone()),
+        (
+            "p2, η_d and a binding voltage window",
+            &windowed,
+            coarse.clone(),
+        ),
     ] {
         let battery: Vec<[f64; 3]> = grid.iter().map(|&x| input.battery_at(x)).collect();
         let cols = GridColumns::new(&grid, &battery);
@@ -339,6 +353,18 @@ fn every_kernel_variant_equals_the_baseline_bit_for_bit() {
             .filter(|&&b| f64::from_bits(b).is_finite())
             .count();
         assert!(finite > n / 2, "{label}: {finite} of {n} finite");
+        if label.contains("voltage") {
+            // Steps the window refuses that the pack's current limits allow.
+            let refused = grid
+                .iter()
+                .flat_map(|&x| controls.iter().map(move |&(_, p)| (x, p)))
+                .filter(|&(x, p)| {
+                    let b = windowed.battery_at(x);
+                    p2.step_with(k, x, p, &b).is_some() && windowed.step_with(k, x, p, &b).is_none()
+                })
+                .count();
+            assert!(refused > 100, "{label}: the window refuses {refused} steps");
+        }
         // The plain recursion, point by point.
         let plain: Vec<u64> = (start..start + n)
             .map(|i| {
