@@ -18,7 +18,9 @@ fn bench(c: &mut Criterion) {
         name: "convex".into(),
         params: ConvexParams {
             modes: ModeSource::Dp,
-            dp_soc_points: 1001,
+            dp_soc_points: Some(1001),
+            dp: None,
+            ool: None,
             max_iterations: 200,
             max_memory_bytes: None,
         },

@@ -23,7 +23,9 @@ fn convex_is_within_one_percent_of_dp_on_p2_and_series() {
         name: "convex".into(),
         params: ConvexParams {
             modes: ModeSource::Dp,
-            dp_soc_points: 1001,
+            dp_soc_points: Some(1001),
+            dp: None,
+            ool: None,
             max_iterations: 200,
             max_memory_bytes: None,
         },
@@ -132,7 +134,9 @@ fn convex_with_the_ool_rules_modes() {
         name: "convex_ool".into(),
         params: ConvexParams {
             modes: ModeSource::Ool,
-            dp_soc_points: 1001,
+            dp_soc_points: Some(1001),
+            dp: None,
+            ool: None,
             max_iterations: 200,
             max_memory_bytes: None,
         },

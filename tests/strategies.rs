@@ -127,6 +127,14 @@ fn bad_strategy_presets_are_rejected_clearly() {
             "name = \"x\"\nkind = \"convex\"\n[convex]\nmodes = \"guess\"\ndp_soc_points = 101\nmax_iterations = 100\n",
             "modes",
         ),
+        (
+            "name = \"x\"\nkind = \"convex\"\n[convex]\nmodes = \"dp\"\ndp_soc_points = 301\nmax_iterations = 100\n[convex.dp]\nsoc_points = 301\n",
+            "dp_soc_points or [convex.dp]",
+        ),
+        (
+            "name = \"x\"\nkind = \"convex\"\n[convex]\nmodes = \"dp\"\nmax_iterations = 100\n[convex.dp]\nsoc_points = 2\n",
+            "[convex.dp]: soc_points",
+        ),
         ("name = \"x\"\nkind = \"dp\"\n", "[dp]"),
         (
             "name = \"x\"\nkind = \"dp\"\n[dp]\nsoc_points = 2\n",
@@ -156,6 +164,38 @@ fn bad_strategy_presets_are_rejected_clearly() {
     for name in strategy::preset::PRESET_NAMES {
         assert_eq!(strategy::preset::load(name).unwrap().name(), name);
     }
+}
+
+/// The convex strategy's mode DP and OOL rule take the user's parameters
+/// (`[convex.dp]`, `[convex.ool]`), else the embedded presets', never
+/// hard-coded ones.
+#[test]
+fn the_convex_strategys_mode_dp_takes_the_users_parameters() {
+    use hevopt::strategy::convex::ConvexParams;
+    use hevopt::strategy::dp::TerminalSetting;
+    #[derive(serde::Deserialize)]
+    struct File {
+        convex: ConvexParams,
+    }
+    let parse = |text: &str| toml::from_str::<File>(text).unwrap().convex;
+    let given = parse(
+        "[convex]\nmodes = \"dp\"\nmax_iterations = 100\n[convex.dp]\nsoc_points = 301\nterminal_cost = \"none\"\nengine_start_g = 0.5\n[convex.ool]\nengine_on_power_kw = 9.0\nsoc_floor = 0.4\ncharge_gain_kw = 2.0\nmax_charge_power_kw = 3.0\n",
+    );
+    let dp = given.mode_dp();
+    assert_eq!(
+        (dp.soc_points, dp.terminal_cost, dp.engine_start_g),
+        (301, TerminalSetting::None, 0.5)
+    );
+    assert_eq!(given.mode_ool().engine_on_power_kw, 9.0);
+    let defaults = parse("[convex]\nmodes = \"dp\"\ndp_soc_points = 501\nmax_iterations = 100\n");
+    assert_eq!(
+        defaults.mode_dp(),
+        hevopt::strategy::dp::DpParams {
+            soc_points: 501,
+            ..strategy::preset::dp_params()
+        }
+    );
+    assert_eq!(defaults.mode_ool(), strategy::preset::ool_params());
 }
 
 #[test]

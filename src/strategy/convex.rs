@@ -47,6 +47,7 @@ use clarabel::solver::{DefaultSettings, DefaultSolver, IPSolver, SolverStatus, S
 use serde::Serialize;
 
 use super::dp::{Dp, DpParams};
+use super::ool::{OolParams, OolRule};
 use super::{Observer, Plan, Problem, Strategy, StrategyError};
 use crate::fit::{ConvexQuadratic, convex_quadratic, engine_fuel_fit};
 
@@ -58,9 +59,9 @@ const ENGINE_FIT_TORQUES: usize = 40;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum ModeSource {
-    /// DP's plan (at `dp_soc_points`).
+    /// DP's plan (with [`ConvexParams::mode_dp`]).
     Dp,
-    /// The OOL rule's plan (`strategies/ool.toml`).
+    /// The OOL rule's plan (with [`ConvexParams::mode_ool`]).
     Ool,
 }
 
@@ -70,8 +71,18 @@ pub enum ModeSource {
 pub struct ConvexParams {
     /// Source of the modes.
     pub modes: ModeSource,
-    /// SOC points of the DP that gives the modes.
-    pub dp_soc_points: usize,
+    /// SOC points of the DP that gives the modes (the `dp` parameters'
+    /// `soc_points` otherwise).
+    #[serde(default)]
+    pub dp_soc_points: Option<usize>,
+    /// The mode DP's parameters, as a dp preset's `[dp]` (`[convex.dp]`);
+    /// `None`: the embedded dp preset's.
+    #[serde(default)]
+    pub dp: Option<DpParams>,
+    /// The OOL rule's parameters for `modes = "ool"` (`[convex.ool]`);
+    /// `None`: the embedded ool preset's.
+    #[serde(default)]
+    pub ool: Option<OolParams>,
     /// Interior-point iterations at most.
     pub max_iterations: u32,
     /// Memory the mode DP may use \[bytes\]; `None`: the machine's default.
@@ -80,13 +91,39 @@ pub struct ConvexParams {
 }
 
 impl ConvexParams {
+    /// The DP that gives the modes: `dp` (or the dp preset's), with
+    /// `dp_soc_points` and `max_memory_bytes` where given.
+    pub fn mode_dp(&self) -> DpParams {
+        let base = self.dp.unwrap_or_else(super::preset::dp_params);
+        DpParams {
+            soc_points: self.dp_soc_points.unwrap_or(base.soc_points),
+            max_memory_bytes: self.max_memory_bytes.or(base.max_memory_bytes),
+            ..base
+        }
+    }
+
+    /// The OOL rule that gives the modes: `ool`, or the ool preset's.
+    pub fn mode_ool(&self) -> OolParams {
+        self.ool.unwrap_or_else(super::preset::ool_params)
+    }
+
     /// Checks the parameters.
     pub fn validate(&self) -> Result<(), String> {
-        if !(3..=100_001).contains(&self.dp_soc_points) {
-            return Err(format!(
-                "dp_soc_points must be in 3–100001, found {}",
-                self.dp_soc_points
-            ));
+        if let Some(points) = self.dp_soc_points
+            && !(3..=100_001).contains(&points)
+        {
+            return Err(format!("dp_soc_points must be in 3–100001, found {points}"));
+        }
+        if self.dp_soc_points.is_some() && self.dp.is_some() {
+            return Err(
+                "give the mode DP's grid once: dp_soc_points or [convex.dp] soc_points".into(),
+            );
+        }
+        if let Some(dp) = &self.dp {
+            dp.validate().map_err(|m| format!("[convex.dp]: {m}"))?;
+        }
+        if let Some(ool) = &self.ool {
+            ool.validate().map_err(|m| format!("[convex.ool]: {m}"))?;
         }
         if !(1..=10_000).contains(&self.max_iterations) {
             return Err(format!(
@@ -579,19 +616,17 @@ impl Strategy for Convex {
             ModeSource::Dp => {
                 let dp = Dp {
                     name: "dp".into(),
-                    params: DpParams {
-                        max_memory_bytes: self.params.max_memory_bytes,
-                        ..DpParams::new(self.params.dp_soc_points)
-                    },
+                    params: self.params.mode_dp(),
                 };
                 (dp.plan(problem, &mut super::Silent)?, "dp")
             }
-            ModeSource::Ool => (
-                super::preset::load("ool")
-                    .map_err(|e| StrategyError::Search(e.to_string()))?
-                    .plan(problem, &mut super::Silent)?,
-                "ool",
-            ),
+            ModeSource::Ool => {
+                let ool = OolRule {
+                    name: "ool".into(),
+                    params: self.params.mode_ool(),
+                };
+                (ool.plan(problem, &mut super::Silent)?, "ool")
+            }
         };
         observer.on_progress(0.5);
         let mut plan = self.plan_with_modes(problem, &mode_plan.controls, mode_strategy)?;

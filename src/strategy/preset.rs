@@ -28,6 +28,30 @@ pub fn preset_toml(name: &str) -> Option<&'static str> {
     })
 }
 
+/// The parameters of the embedded `dp` preset.
+pub fn dp_params() -> DpParams {
+    #[derive(Deserialize)]
+    struct File {
+        dp: DpParams,
+    }
+    let text = preset_toml("dp").expect("embedded");
+    toml::from_str::<File>(text)
+        .map(|f| f.dp)
+        .expect("the embedded dp preset parses (tested)")
+}
+
+/// The parameters of the embedded `ool` preset.
+pub fn ool_params() -> OolParams {
+    #[derive(Deserialize)]
+    struct File {
+        ool: OolParams,
+    }
+    let text = preset_toml("ool").expect("embedded");
+    toml::from_str::<File>(text)
+        .map(|f| f.ool)
+        .expect("the embedded ool preset parses (tested)")
+}
+
 /// The parameters of the embedded `convex` preset.
 pub fn convex_params() -> ConvexParams {
     #[derive(Deserialize)]
