@@ -35,6 +35,7 @@ pub mod cycle;
 pub mod energy;
 pub mod fit;
 pub mod memory;
+pub mod param;
 pub mod plot;
 pub mod powertrain;
 pub mod report;

@@ -23,7 +23,7 @@ use crate::cycle::{DriveCycle, STANDSTILL_MPS};
 
 /// Air density of the seed, "in normal conditions" \[kg/m³\] (seed after (2.2)).
 pub const DEFAULT_AIR_DENSITY_KG_M3: f64 = 1.25;
-/// Standard gravity, rounded as in the issue and most textbooks \[m/s²\].
+/// Standard gravity, rounded as in most textbooks \[m/s²\].
 pub const DEFAULT_GRAVITY_MPS2: f64 = 9.81;
 
 /// How the resistance to motion is parameterised.

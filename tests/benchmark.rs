@@ -195,7 +195,7 @@ fn every_hybrid_strategy_beats_conventional_on_udds_and_none_beats_dp() {
         if r["strategy"] == "dp" {
             assert_eq!(gap, 0.0);
         } else if r["charge_sustaining"] == true {
-            // DP is the optimum up to its grid error (issue 7: −0.05 %;
+            // DP is the optimum up to its grid error (−0.05 %;
             // tests/dp.rs checks every cycle).
             assert!(
                 gap >= -0.05,

@@ -8,7 +8,7 @@ use hevopt::cycle::{BUILTIN_NAMES, DriveCycle};
 use predicates::prelude::*;
 use serde_json::Value;
 
-/// The formulas of the issue, written again from scratch: step averages,
+/// The energy formulas (seed §2.3), written again from scratch: step averages,
 /// "+" for a ≥ 0, "−" for a < 0, flat road, physical road load.
 fn independent_energies(t: &[f64], v: &[f64], veh: &Value) -> [(&'static str, f64); 11] {
     let m = veh["mass_kg"].as_f64().unwrap();

@@ -228,5 +228,5 @@ fn size_runs_from_the_cli_and_rejects_bad_costs() {
         ])
         .assert()
         .code(2)
-        .stderr(predicates::str::contains("battery cost"));
+        .stderr(predicates::str::contains("battery_cost must be positive, found -5"));
 }

@@ -14,16 +14,16 @@ fn dp(points: usize) -> Dp {
     }
 }
 
-/// 1001 vs 2001 SOC points differ by less than this in fuel (issue 6).
+/// 1001 vs 2001 SOC points differ by less than this in fuel.
 const GRID_ERROR: f64 = 0.002;
 
 /// DP's SOC-corrected fuel is at most this fraction above any other
-/// strategy's that ends charge-sustaining (issue 7: a gap ≥ −0.05 %).
+/// strategy's that ends charge-sustaining (a gap ≥ −0.05 %).
 /// Measured with the final SOC priced at its marginal value: the worst is
 /// PMP on series/jn1015, 0.006 % below DP.
 const OPTIMUM_ALLOWANCE: f64 = 0.0005;
 
-/// ECMS and PMP at most this fraction above DP (issue 6).
+/// ECMS and PMP at most this fraction above DP.
 const ECMS_GAP: f64 = 0.02;
 
 #[test]

@@ -100,9 +100,9 @@ fn energy_balance_closes_for_every_preset_on_every_standard_cycle() {
 fn conventional_burns_a_plausible_amount_on_udds() {
     // Bounds from physics, not from a target: the positive traction energy must
     // come through the gearbox from the engine, at best at its peak efficiency;
-    // and a 1.5 t car on UDDS burns well under 9 L/100 km. (The issue expected
-    // 5–9 L/100 km; this preset, the p2 car with its 40 %-efficient Atkinson
-    // engine, Cd 0.24 body and 95.7 % DCT, lands just below 5: see the note.)
+    // and a 1.5 t car on UDDS burns well under 9 L/100 km (this preset, the
+    // p2 car with its 40 %-efficient Atkinson engine, Cd 0.24 body and 95.7 %
+    // DCT, lands just below 5).
     let v = Vehicle::preset("conventional").unwrap();
     let c = DriveCycle::builtin("udds").unwrap();
     let e = hevopt::energy::analyse(&c, &v.road_load).total_j;

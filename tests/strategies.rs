@@ -133,7 +133,7 @@ fn bad_strategy_presets_are_rejected_clearly() {
         ),
         (
             "name = \"x\"\nkind = \"convex\"\n[convex]\nmodes = \"dp\"\nmax_iterations = 100\n[convex.dp]\nsoc_points = 2\n",
-            "[convex.dp]: soc_points",
+            "line 7, key `convex.dp.soc_points`: must be in 3–100001, found 2",
         ),
         ("name = \"x\"\nkind = \"dp\"\n", "[dp]"),
         (

@@ -30,6 +30,7 @@ use crate::components::map::OutOfRange;
 use crate::components::motor::MotorLimit;
 use crate::components::wheel::AdhesionLimit;
 use crate::cycle::{DriveCycle, STANDSTILL_MPS};
+use crate::param::ParamError;
 use crate::roadload::Resistance;
 use crate::vehicle::{Architecture, MachineDrive, Vehicle};
 
@@ -216,17 +217,19 @@ impl Default for ControlSettings {
 
 impl ControlSettings {
     /// Checks the level counts.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), ParamError> {
         if !(3..=10_001).contains(&self.split_levels) {
-            return Err(format!(
-                "split_levels must be in 3–10001, found {}",
-                self.split_levels
+            return Err(ParamError::new(
+                "split_levels",
+                "must be in 3–10001",
+                self.split_levels,
             ));
         }
         if !(2..=10_000).contains(&self.power_levels) {
-            return Err(format!(
-                "power_levels must be in 2–10000, found {}",
-                self.power_levels
+            return Err(ParamError::new(
+                "power_levels",
+                "must be in 2–10000",
+                self.power_levels,
             ));
         }
         Ok(())
@@ -450,7 +453,7 @@ pub enum BuildError {
     NoPowertrain(String),
     /// The control settings are invalid.
     #[error("control settings: {0}")]
-    Settings(String),
+    Settings(#[from] ParamError),
     /// The cycle has no gear column but the settings ask for the cycle's gear.
     #[error("gear choice `cycle` needs a cycle with a `gear` column; `{0}` has none")]
     NoCycleGear(String),

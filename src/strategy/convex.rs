@@ -50,6 +50,7 @@ use super::dp::{Dp, DpParams};
 use super::ool::{OolParams, OolRule};
 use super::{Observer, Plan, Problem, Strategy, StrategyError};
 use crate::fit::{ConvexQuadratic, convex_quadratic, engine_fuel_fit};
+use crate::param::{ParamError, pair};
 
 /// Speeds × torques of the engine-map fit reported with every run.
 const ENGINE_FIT_SPEEDS: usize = 20;
@@ -108,27 +109,34 @@ impl ConvexParams {
     }
 
     /// Checks the parameters.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), ParamError> {
         if let Some(points) = self.dp_soc_points
             && !(3..=100_001).contains(&points)
         {
-            return Err(format!("dp_soc_points must be in 3–100001, found {points}"));
+            return Err(ParamError::new(
+                "dp_soc_points",
+                "must be in 3–100001",
+                points,
+            ));
         }
-        if self.dp_soc_points.is_some() && self.dp.is_some() {
-            return Err(
-                "give the mode DP's grid once: dp_soc_points or [convex.dp] soc_points".into(),
-            );
+        if let (Some(points), Some(_)) = (self.dp_soc_points, self.dp) {
+            return Err(ParamError::new(
+                "dp_soc_points",
+                "must not be given with [convex.dp]: give the mode DP's grid once, dp_soc_points or [convex.dp] soc_points",
+                points,
+            ));
         }
         if let Some(dp) = &self.dp {
-            dp.validate().map_err(|m| format!("[convex.dp]: {m}"))?;
+            dp.validate().map_err(|e| e.within("dp"))?;
         }
         if let Some(ool) = &self.ool {
-            ool.validate().map_err(|m| format!("[convex.ool]: {m}"))?;
+            ool.validate().map_err(|e| e.within("ool"))?;
         }
         if !(1..=10_000).contains(&self.max_iterations) {
-            return Err(format!(
-                "max_iterations must be in 1–10000, found {}",
-                self.max_iterations
+            return Err(ParamError::new(
+                "max_iterations",
+                "must be in 1–10000",
+                self.max_iterations,
             ));
         }
         Ok(())
@@ -730,21 +738,23 @@ pub struct SizingCosts {
 
 impl SizingCosts {
     /// Checks the costs.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), ParamError> {
         let positive = |v: f64| v.is_finite() && v > 0.0;
-        if !(positive(self.battery_eur_per_kwh)
-            && positive(self.fuel_eur_per_l)
-            && positive(self.distance_km))
-        {
-            return Err(format!(
-                "battery cost, fuel price and distance must be positive, found {} EUR/kWh, {} EUR/L, {} km",
-                self.battery_eur_per_kwh, self.fuel_eur_per_l, self.distance_km
-            ));
+        for (key, value) in [
+            ("battery_cost", self.battery_eur_per_kwh),
+            ("fuel_price", self.fuel_eur_per_l),
+            ("distance_km", self.distance_km),
+        ] {
+            if !positive(value) {
+                return Err(ParamError::new(key, "must be positive", value));
+            }
         }
         let (a, b) = self.scale_range;
         if !(positive(a) && a <= b && b.is_finite()) {
-            return Err(format!(
-                "the scale range must be 0 < low ≤ high, found [{a}, {b}]"
+            return Err(ParamError::new(
+                "scale_range",
+                "must be 0 < low ≤ high",
+                pair(a, b),
             ));
         }
         Ok(())
@@ -799,7 +809,7 @@ impl Convex {
         mode_controls: &[usize],
         costs: SizingCosts,
     ) -> Result<SizingResult, StrategyError> {
-        costs.validate().map_err(StrategyError::Search)?;
+        costs.validate()?;
         let battery = Self::battery(problem)?;
         let models = step_models(problem, mode_controls);
         let distance_km = problem.cycle.stats().distance_m / 1000.0;

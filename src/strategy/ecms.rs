@@ -8,9 +8,8 @@
 //! P_ech = V_oc·I is the battery's electrochemical power, the power the SOC
 //! equation sees (dSOC/dt = −I/Q, (2.33)): with it a constant s is PMP with a
 //! constant costate (Onori, Serrao, Rizzoni 2016, ch. 4–5), and the battery's
-//! R_0·I² loss is priced. Pricing the terminal power instead made ECMS blind
-//! to that loss: 1.2–8.8 % above DP (prius worst) against 0.3–1.2 % with
-//! P_ech (the issue 6 note has the table).
+//! R_0·I² loss is priced; pricing the terminal power instead leaves ECMS
+//! blind to that loss (docs/strategies.md has the measured gaps).
 //!
 //! **Equivalence-factor search.** The final SOC of the plant replay rises
 //! with s (dearer electricity, more charging). A bracketing root search —
@@ -30,8 +29,7 @@
 //! by more than 0.002), that step takes the least-fuel control whose battery
 //! power lies between the two sides' and lands the plan in the window: with a
 //! Willans engine the Hamiltonian is nearly flat across those controls, so
-//! the result stays at the optimum (PMP lands 0.00–0.16 % above DP on the 10
-//! pairs this closes; measured in the issue 5 note).
+//! the result stays at the optimum.
 //!
 //! **Adaptive ECMS** (Onori, Serrao, Rizzoni 2016, ch. 5): no knowledge of the
 //! cycle; s follows the SOC: continuously s(t) = s₀ + k_p·(SOC_r − SOC) + k_i·∫(SOC_r − SOC)dt,
@@ -43,6 +41,7 @@
 use serde::Serialize;
 
 use super::{Observer, Plan, Problem, Strategy, StrategyError};
+use crate::param::{ParamError, pair};
 use crate::sim;
 
 /// Parameters of ECMS.
@@ -74,29 +73,37 @@ impl Default for EcmsParams {
 
 impl EcmsParams {
     /// Checks the parameters.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), ParamError> {
         let [a, b] = self.equivalence_bracket;
         if !(a.is_finite() && b.is_finite() && 0.0 < a && a < b) {
-            return Err(format!(
-                "equivalence_bracket must be [low, high] with 0 < low < high, found [{a}, {b}]"
+            return Err(ParamError::new(
+                "equivalence_bracket",
+                "must be [low, high] with 0 < low < high",
+                pair(a, b),
             ));
         }
         if self.max_iterations == 0 || self.max_iterations > 1000 {
-            return Err(format!(
-                "max_iterations must be in 1–1000, found {}",
-                self.max_iterations
+            return Err(ParamError::new(
+                "max_iterations",
+                "must be in 1–1000",
+                self.max_iterations,
             ));
         }
         if !(self.soc_penalty_weight >= 0.0 && self.soc_penalty_weight.is_finite()) {
-            return Err(format!(
-                "soc_penalty_weight must be ≥ 0, found {}",
-                self.soc_penalty_weight
+            return Err(ParamError::new(
+                "soc_penalty_weight",
+                "must be ≥ 0",
+                self.soc_penalty_weight,
             ));
         }
         if let Some(r) = self.charge_factor_ratio
             && !(r > 0.0 && r.is_finite())
         {
-            return Err(format!("charge_factor_ratio must be positive, found {r}"));
+            return Err(ParamError::new(
+                "charge_factor_ratio",
+                "must be positive",
+                r,
+            ));
         }
         Ok(())
     }
@@ -465,32 +472,41 @@ pub struct AdaptiveParams {
 
 impl AdaptiveParams {
     /// Checks the parameters.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), ParamError> {
         let [a, b] = self.factor_limits;
         if !(0.0 < a && a < b && b.is_finite()) {
-            return Err(format!(
-                "factor_limits must be [low, high] with 0 < low < high, found [{a}, {b}]"
+            return Err(ParamError::new(
+                "factor_limits",
+                "must be [low, high] with 0 < low < high",
+                pair(a, b),
             ));
         }
         if !(self.initial_factor >= a && self.initial_factor <= b) {
-            return Err(format!(
-                "initial_factor {} must be within factor_limits",
-                self.initial_factor
+            return Err(ParamError::new(
+                "initial_factor",
+                format!("must be within factor_limits {}", pair(a, b)),
+                self.initial_factor,
             ));
         }
-        if !(self.proportional_gain >= 0.0 && self.integral_gain >= 0.0) {
-            return Err("gains must be ≥ 0".into());
+        for (key, gain) in [
+            ("proportional_gain", self.proportional_gain),
+            ("integral_gain", self.integral_gain),
+        ] {
+            if !(gain >= 0.0 && gain.is_finite()) {
+                return Err(ParamError::new(key, "must be ≥ 0", gain));
+            }
         }
         if !(0.0..=1.0).contains(&self.kinetic_energy_factor) {
-            return Err(format!(
-                "kinetic_energy_factor must be in [0, 1], found {}",
-                self.kinetic_energy_factor
+            return Err(ParamError::new(
+                "kinetic_energy_factor",
+                "must be in [0, 1]",
+                self.kinetic_energy_factor,
             ));
         }
         if let Some(t) = self.update_period_s
             && !(t > 0.0 && t.is_finite())
         {
-            return Err(format!("update_period_s must be positive, found {t}"));
+            return Err(ParamError::new("update_period_s", "must be positive", t));
         }
         Ok(())
     }

@@ -295,9 +295,18 @@ pub enum StrategyError {
     /// The strategy does not apply to this vehicle.
     #[error("{0}")]
     NotApplicable(String),
+    /// A parameter of the request is outside its domain.
+    #[error(transparent)]
+    Parameter(Box<crate::param::ParamError>),
     /// The DP cannot be solved (its input, its memory, an unreachable window).
     #[error(transparent)]
     Dp(Box<dp::DpError>),
+}
+
+impl From<crate::param::ParamError> for StrategyError {
+    fn from(error: crate::param::ParamError) -> Self {
+        Self::Parameter(Box::new(error))
+    }
 }
 
 impl From<dp::DpError> for StrategyError {

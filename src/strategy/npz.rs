@@ -330,7 +330,7 @@ pub fn read(path: &Path) -> Result<DpInput, NpzError> {
         engine_start_g,
         engine_on_initial: engine_on_initial != 0.0,
     };
-    input.validate().map_err(fail)?;
+    input.validate().map_err(|e| fail(e.to_string()))?;
     Ok(input)
 }
 

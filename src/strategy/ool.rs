@@ -16,6 +16,7 @@
 use serde::Serialize;
 
 use super::{Observer, Plan, Problem, Strategy, StrategyError};
+use crate::param::ParamError;
 
 /// Parameters of the OOL rule.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
@@ -40,26 +41,34 @@ pub struct OolParams {
 
 impl OolParams {
     /// Checks the parameters.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), ParamError> {
         if !(self.engine_on_power_kw >= 0.0 && self.engine_on_power_kw.is_finite()) {
-            return Err(format!(
-                "engine_on_power_kw must be ≥ 0, found {}",
-                self.engine_on_power_kw
+            return Err(ParamError::new(
+                "engine_on_power_kw",
+                "must be ≥ 0",
+                self.engine_on_power_kw,
             ));
         }
         if !(0.0..=1.0).contains(&self.soc_floor) {
-            return Err(format!(
-                "soc_floor must be in [0, 1], found {}",
-                self.soc_floor
+            return Err(ParamError::new(
+                "soc_floor",
+                "must be in [0, 1]",
+                self.soc_floor,
             ));
         }
-        if !(self.charge_gain_kw >= 0.0 && self.max_charge_power_kw >= 0.0) {
-            return Err("charge_gain_kw and max_charge_power_kw must be ≥ 0".into());
+        for (key, value) in [
+            ("charge_gain_kw", self.charge_gain_kw),
+            ("max_charge_power_kw", self.max_charge_power_kw),
+        ] {
+            if value.is_nan() || value < 0.0 {
+                return Err(ParamError::new(key, "must be ≥ 0", value));
+            }
         }
         if !(0.0..=1.0).contains(&self.kinetic_energy_factor) {
-            return Err(format!(
-                "kinetic_energy_factor must be in [0, 1], found {}",
-                self.kinetic_energy_factor
+            return Err(ParamError::new(
+                "kinetic_energy_factor",
+                "must be in [0, 1]",
+                self.kinetic_energy_factor,
             ));
         }
         Ok(())

@@ -12,6 +12,7 @@ use serde::Serialize;
 
 use super::ecms::illinois;
 use super::{Observer, Plan, Problem, Strategy, StrategyError};
+use crate::param::{ParamError, pair};
 
 /// Parameters of PMP.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
@@ -25,17 +26,20 @@ pub struct PmpParams {
 
 impl PmpParams {
     /// Checks the parameters.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), ParamError> {
         let [a, b] = self.costate_bracket;
         if !(a.is_finite() && b.is_finite() && 0.0 < a && a < b) {
-            return Err(format!(
-                "costate_bracket must be [low, high] with 0 < low < high, found [{a}, {b}]"
+            return Err(ParamError::new(
+                "costate_bracket",
+                "must be [low, high] with 0 < low < high",
+                pair(a, b),
             ));
         }
         if self.max_iterations == 0 || self.max_iterations > 1000 {
-            return Err(format!(
-                "max_iterations must be in 1–1000, found {}",
-                self.max_iterations
+            return Err(ParamError::new(
+                "max_iterations",
+                "must be in 1–1000",
+                self.max_iterations,
             ));
         }
         Ok(())

@@ -10,6 +10,7 @@ use super::dp::{Dp, DpParams};
 use super::ecms::{AdaptiveEcms, AdaptiveParams, Ecms, EcmsParams};
 use super::ool::{OolParams, OolRule};
 use super::pmp::{Pmp, PmpParams};
+use crate::param::ParamError;
 use crate::source::{Source, locate_toml_error};
 
 /// The presets embedded in the binary.
@@ -147,6 +148,25 @@ pub fn load(name_or_path: &str) -> Result<Box<dyn Strategy>, PresetError> {
     })
 }
 
+/// The line of `key` (`table.key`, tables dotted) in a TOML text: the key's
+/// own line in its table, else the table's header line.
+fn key_line(text: &str, key: &str) -> Option<usize> {
+    let (table, name) = key.rsplit_once('.')?;
+    let lines: Vec<&str> = text.lines().collect();
+    let header = lines
+        .iter()
+        .position(|l| l.trim() == format!("[{table}]"))?;
+    let own = lines[header + 1..]
+        .iter()
+        .take_while(|l| !l.trim_start().starts_with('['))
+        .position(|l| {
+            l.trim_start()
+                .strip_prefix(name)
+                .is_some_and(|rest| rest.trim_start().starts_with('='))
+        });
+    Some(own.map_or(header, |i| header + 1 + i) + 1)
+}
+
 /// The kind's parameter section, which must be present.
 fn section<P>(params: Option<P>, name: &str, source: &Source) -> Result<P, PresetError> {
     params.ok_or_else(|| PresetError::Invalid {
@@ -168,16 +188,17 @@ pub fn parse(source: Source, text: &str) -> Result<Box<dyn Strategy>, PresetErro
             message,
         }
     })?;
-    let section_line = |section: &str| {
-        text.lines()
-            .position(|l| l.trim() == format!("[{section}]"))
-            .map(|i| i + 1)
-    };
-    let invalid = |section: &str, message: String| PresetError::Invalid {
-        source_name: source.clone(),
-        line: section_line(section),
-        key: Some(section.to_string()),
-        message,
+    // A parameter error names its key within the kind's section; the line is
+    // the key's in its table (`dp.soc_points` of [convex] is in [convex.dp]),
+    // else the table's header.
+    let invalid = |section: &str, e: ParamError| {
+        let key = format!("{section}.{}", e.key);
+        PresetError::Invalid {
+            source_name: source.clone(),
+            line: key_line(text, &key),
+            key: Some(key),
+            message: format!("{}, found {}", e.expected, e.found),
+        }
     };
     let sections = [
         f.ool.is_some(),

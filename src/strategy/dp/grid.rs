@@ -6,8 +6,7 @@ use super::moves::R_IDEAL_OHM;
 
 /// Grid points per chunk of a stage: the grid split evenly over the threads
 /// (a multiple of 8, the AVX-512 width), at most 512 points so that a chunk's
-/// columns stay in L1. Criterion, p2 WLTC 3b on 2 threads with the crew:
-/// fixed 128 → 223 ms, 256 → 212 ms, 512 → 204 ms.
+/// columns stay in L1 (the chunk sizes measured are in docs/benchmarks.md).
 pub(super) fn kernel_chunk(m: usize, threads: usize) -> usize {
     m.div_ceil(threads.max(1)).next_multiple_of(8).clamp(8, 512)
 }

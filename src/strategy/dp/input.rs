@@ -3,6 +3,7 @@
 
 use super::moves::battery_current;
 use crate::components::battery::ZeroRcStep;
+use crate::param::ParamError;
 use crate::strategy::{Problem, StrategyError};
 use serde::Serialize;
 
@@ -174,35 +175,61 @@ impl DpInput {
         self.dt_s.len()
     }
 
-    /// Checks shapes and ranges.
-    pub fn validate(&self) -> Result<(), String> {
+    /// Checks shapes and ranges; an error names the array (as the `.npz`
+    /// names it) and the index.
+    pub fn validate(&self) -> Result<(), ParamError> {
         let n = self.n_steps();
-        if n == 0 || self.n_controls == 0 {
-            return Err("no steps or no controls".into());
-        }
-        if self.fuel_g_per_s.len() != n * self.n_controls
-            || self.battery_power_w.len() != n * self.n_controls
-        {
-            return Err(format!(
-                "fuel and power arrays must have {n} × {} entries",
-                self.n_controls
+        if n == 0 {
+            return Err(ParamError::new(
+                "dt_s",
+                "must have at least one step",
+                "none",
             ));
         }
-        let m = self.soc_axis.len();
-        if m < 2
-            || self.voc_v.len() != m
-            || self.r_discharge_ohm.len() != m
-            || self.r_charge_ohm.len() != m
-        {
-            return Err("battery tables must share one SOC axis of at least 2 points".into());
+        if self.n_controls == 0 {
+            return Err(ParamError::new(
+                "fuel_g_per_s",
+                "must have at least one control",
+                "none",
+            ));
         }
-        if self.soc_axis.windows(2).any(|w| w[1] <= w[0]) {
-            return Err("soc_axis must increase strictly".into());
+        for (name, len) in [
+            ("fuel_g_per_s", self.fuel_g_per_s.len()),
+            ("battery_power_w", self.battery_power_w.len()),
+        ] {
+            if len != n * self.n_controls {
+                let expected = format!("must have {n} × {} entries", self.n_controls);
+                return Err(ParamError::new(name, expected, len));
+            }
+        }
+        let m = self.soc_axis.len();
+        if m < 2 {
+            return Err(ParamError::new(
+                "soc_axis",
+                "must have at least 2 points",
+                m,
+            ));
+        }
+        for (name, len) in [
+            ("voc_v", self.voc_v.len()),
+            ("r_discharge_ohm", self.r_discharge_ohm.len()),
+            ("r_charge_ohm", self.r_charge_ohm.len()),
+        ] {
+            if len != m {
+                let expected = format!("must have one value per soc_axis point ({m})");
+                return Err(ParamError::new(name, expected, len));
+            }
+        }
+        if let Some(i) = self.soc_axis.windows(2).position(|w| w[1] <= w[0]) {
+            let key = format!("soc_axis[{}]", i + 1);
+            let expected = format!("must be above soc_axis[{i}] = {}", self.soc_axis[i]);
+            return Err(ParamError::new(key, expected, self.soc_axis[i + 1]));
         }
         if let Some(i) = self.voc_v.iter().position(|v| !(v.is_finite() && *v > 0.0)) {
-            return Err(format!(
-                "voc_v[{i}] = {}: open-circuit voltages must be finite and > 0 V",
-                self.voc_v[i]
+            return Err(ParamError::new(
+                format!("voc_v[{i}]"),
+                "must be finite and > 0 V",
+                self.voc_v[i],
             ));
         }
         for (name, r) in [
@@ -210,16 +237,18 @@ impl DpInput {
             ("r_charge_ohm", &self.r_charge_ohm),
         ] {
             if let Some(i) = r.iter().position(|r| !(r.is_finite() && *r >= 0.0)) {
-                return Err(format!(
-                    "{name}[{i}] = {}: resistances must be finite and ≥ 0 Ω",
-                    r[i]
+                return Err(ParamError::new(
+                    format!("{name}[{i}]"),
+                    "must be finite and ≥ 0 Ω",
+                    r[i],
                 ));
             }
         }
         if let Some(k) = self.dt_s.iter().position(|d| !(d.is_finite() && *d > 0.0)) {
-            return Err(format!(
-                "dt_s[{k}] = {}: steps must be finite and > 0 s",
-                self.dt_s[k]
+            return Err(ParamError::new(
+                format!("dt_s[{k}]"),
+                "must be finite and > 0 s",
+                self.dt_s[k],
             ));
         }
         let u_of = |i: usize| (i / self.n_controls, i % self.n_controls);
@@ -229,77 +258,117 @@ impl DpInput {
             .position(|f| !(f.is_nan() || (f.is_finite() && *f >= 0.0)))
         {
             let (k, u) = u_of(i);
-            return Err(format!(
-                "fuel_g_per_s[{k}, {u}] = {}: fuel rates must be finite and ≥ 0 g/s (NaN marks an infeasible control)",
-                self.fuel_g_per_s[i]
+            return Err(ParamError::new(
+                format!("fuel_g_per_s[{k}, {u}]"),
+                "must be finite and ≥ 0 g/s (NaN marks an infeasible control)",
+                self.fuel_g_per_s[i],
             ));
         }
         if let Some(i) = (0..self.fuel_g_per_s.len())
             .position(|i| !self.fuel_g_per_s[i].is_nan() && !self.battery_power_w[i].is_finite())
         {
             let (k, u) = u_of(i);
-            return Err(format!(
-                "battery_power_w[{k}, {u}] = {} for a feasible control (fuel {} g/s): powers must be finite",
-                self.battery_power_w[i], self.fuel_g_per_s[i]
+            return Err(ParamError::new(
+                format!("battery_power_w[{k}, {u}]"),
+                format!(
+                    "must be finite for a feasible control (fuel {} g/s)",
+                    self.fuel_g_per_s[i]
+                ),
+                self.battery_power_w[i],
             ));
         }
-        if !(self.current_max_discharge_a > 0.0 && self.current_max_charge_a > 0.0) {
-            return Err(format!(
-                "current limits must be > 0 A (∞ for none), found {} and {}",
-                self.current_max_discharge_a, self.current_max_charge_a
-            ));
+        for (name, limit) in [
+            ("current_max_discharge_a", self.current_max_discharge_a),
+            ("current_max_charge_a", self.current_max_charge_a),
+        ] {
+            if limit.is_nan() || limit <= 0.0 {
+                return Err(ParamError::new(name, "must be > 0 A (∞ for none)", limit));
+            }
         }
-        if !(self.soc_min < self.soc_max && self.soc_final_min <= self.soc_final_max) {
-            return Err("SOC window and final window must be ordered".into());
+        if self.soc_min.is_nan() || self.soc_max.is_nan() || self.soc_min >= self.soc_max {
+            let expected = format!("must be below soc_max = {}", self.soc_max);
+            return Err(ParamError::new("soc_min", expected, self.soc_min));
+        }
+        if self.soc_final_min.is_nan()
+            || self.soc_final_max.is_nan()
+            || self.soc_final_min > self.soc_final_max
+        {
+            let expected = format!("must be at most soc_final_max = {}", self.soc_final_max);
+            return Err(ParamError::new(
+                "soc_final_min",
+                expected,
+                self.soc_final_min,
+            ));
         }
         if !(self.soc_initial >= self.soc_min && self.soc_initial <= self.soc_max) {
-            return Err(format!(
-                "initial SOC {} outside the window",
-                self.soc_initial
+            let expected = format!(
+                "must be within the window [{}, {}]",
+                self.soc_min, self.soc_max
+            );
+            return Err(ParamError::new("soc_initial", expected, self.soc_initial));
+        }
+        if !(self.capacity_ah > 0.0 && self.capacity_ah.is_finite()) {
+            return Err(ParamError::new(
+                "capacity_ah",
+                "must be finite and > 0 Ah",
+                self.capacity_ah,
             ));
         }
-        if !(self.capacity_ah > 0.0
-            && self.coulombic_efficiency_charge > 0.0
-            && self.coulombic_efficiency_charge <= 1.0)
-        {
-            return Err("capacity must be positive and η_c in (0, 1]".into());
-        }
-        if !(self.coulombic_efficiency_discharge > 0.0
-            && self.coulombic_efficiency_discharge <= 1.0)
-        {
-            return Err(format!(
-                "η_d must be in (0, 1], found {}",
-                self.coulombic_efficiency_discharge
-            ));
+        for (name, eta) in [
+            (
+                "coulombic_efficiency_charge",
+                self.coulombic_efficiency_charge,
+            ),
+            (
+                "coulombic_efficiency_discharge",
+                self.coulombic_efficiency_discharge,
+            ),
+        ] {
+            if !(eta > 0.0 && eta <= 1.0) {
+                return Err(ParamError::new(name, "must be in (0, 1]", eta));
+            }
         }
         if !(self.voltage_min_v >= 0.0 && self.voltage_min_v < self.voltage_max_v) {
-            return Err(format!(
-                "the terminal-voltage window must be 0 ≤ min < max, found {} and {} V",
-                self.voltage_min_v, self.voltage_max_v
+            let expected = format!(
+                "must be ≥ 0 V and below voltage_max_v = {} V",
+                self.voltage_max_v
+            );
+            return Err(ParamError::new(
+                "voltage_min_v",
+                expected,
+                self.voltage_min_v,
             ));
         }
         if !self.engine_on.is_empty() && self.engine_on.len() != n * self.n_controls {
-            return Err(format!(
-                "engine_on must have {n} × {} entries, found {}",
-                self.n_controls,
-                self.engine_on.len()
-            ));
+            let expected = format!("must have {n} × {} entries", self.n_controls);
+            return Err(ParamError::new("engine_on", expected, self.engine_on.len()));
         }
         if !(self.engine_start_g.is_finite() && self.engine_start_g >= 0.0) {
-            return Err(format!(
-                "engine_start_g must be finite and ≥ 0, found {}",
-                self.engine_start_g
+            return Err(ParamError::new(
+                "engine_start_g",
+                "must be finite and ≥ 0 g",
+                self.engine_start_g,
             ));
         }
         let t = &self.terminal;
-        if !(t.soc_reference.is_finite()
-            && t.deficit_g_per_soc.is_finite()
-            && t.surplus_g_per_soc.is_finite()
-            && t.deficit_g_per_soc >= t.surplus_g_per_soc)
-        {
-            return Err(format!(
-                "the terminal cost must be finite with deficit ≥ surplus g per SOC, found {} and {}",
-                t.deficit_g_per_soc, t.surplus_g_per_soc
+        for (name, value) in [
+            ("terminal_soc_reference", t.soc_reference),
+            ("terminal_deficit_g_per_soc", t.deficit_g_per_soc),
+            ("terminal_surplus_g_per_soc", t.surplus_g_per_soc),
+        ] {
+            if !value.is_finite() {
+                return Err(ParamError::new(name, "must be finite", value));
+            }
+        }
+        if t.deficit_g_per_soc < t.surplus_g_per_soc {
+            let expected = format!(
+                "must be at least terminal_surplus_g_per_soc = {} (a convex terminal cost)",
+                t.surplus_g_per_soc
+            );
+            return Err(ParamError::new(
+                "terminal_deficit_g_per_soc",
+                expected,
+                t.deficit_g_per_soc,
             ));
         }
         Ok(())

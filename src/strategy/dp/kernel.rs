@@ -170,7 +170,7 @@ fn stage_kernel_span<const IDEAL: bool>(job: &KernelJob, out: &mut [f64], from: 
             // [lo, hi] inside the grid, m ≤ MAX_SOC_POINTS; a NaN x1 becomes pos = 0
             // above), so the truncation is defined and equal to `as i32`, while
             // it compiles to one vector conversion instead of the saturating
-            // cast's scalar code: 1.26 → 0.58 s on p2 WLTC 3b (criterion).
+            // cast's scalar code.
             let n0 = unsafe { pos.to_int_unchecked::<i32>() }.min(m as i32 - 2);
             let w = pos - f64::from(n0);
             // SAFETY: 0 ≤ n0 ≤ m − 2, so n0 and n0 + 1 index `nodes` (length m).

@@ -4,6 +4,7 @@ use super::input::DpInput;
 use super::moves::{Next, best_move};
 use super::stage::{Stage, lookup};
 use crate::memory::MemoryError;
+use crate::param::ParamError;
 use serde::Serialize;
 
 /// The solution of a DP run.
@@ -98,9 +99,9 @@ impl CostToGo {
 /// A DP that cannot be solved.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum DpError {
-    /// Bad input.
+    /// Bad input: the array or parameter and what was expected.
     #[error("DP input: {0}")]
-    Input(String),
+    Input(#[from] ParamError),
     /// The cost-to-go would not fit the memory limit.
     #[error(transparent)]
     Memory(#[from] MemoryError),

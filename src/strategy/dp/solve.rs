@@ -7,6 +7,7 @@ use super::moves::{Next, best_move, best_move_with, interval, moves};
 use super::solution::{CostToGo, DpError, DpSolution};
 use super::stage::{Stage, lookup};
 use crate::memory::MemoryLimit;
+use crate::param::ParamError;
 use crate::strategy::Observer;
 use crate::threads::Crew;
 
@@ -65,10 +66,12 @@ pub(super) fn solve_with(
     observer: &mut dyn Observer,
     plain: bool,
 ) -> Result<DpSolution, DpError> {
-    input.validate().map_err(DpError::Input)?;
+    input.validate()?;
     if !(3..=MAX_SOC_POINTS).contains(&soc_points) {
-        return Err(DpError::Input(format!(
-            "3 to {MAX_SOC_POINTS} SOC points are needed, found {soc_points}"
+        return Err(DpError::Input(ParamError::new(
+            "soc_points",
+            format!("must be in 3–{MAX_SOC_POINTS}"),
+            soc_points,
         )));
     }
     limit.check(

@@ -4,6 +4,7 @@
 use super::input::{DpInput, TerminalCost};
 use super::solve::{solve, solve_within};
 use crate::memory::MemoryLimit;
+use crate::param::ParamError;
 use crate::strategy::{Observer, Plan, Problem, Strategy, StrategyError};
 use serde::Serialize;
 
@@ -57,30 +58,40 @@ impl DpParams {
     }
 
     /// Checks the parameters.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), ParamError> {
         if !(3..=100_001).contains(&self.soc_points) {
-            return Err(format!(
-                "soc_points must be in 3–100001, found {}",
-                self.soc_points
+            return Err(ParamError::new(
+                "soc_points",
+                "must be in 3–100001",
+                self.soc_points,
             ));
         }
         if !(self.engine_start_g.is_finite() && (0.0..=100.0).contains(&self.engine_start_g)) {
-            return Err(format!(
-                "engine_start_g must be in 0–100 g, found {}",
-                self.engine_start_g
+            return Err(ParamError::new(
+                "engine_start_g",
+                "must be in 0–100 g",
+                self.engine_start_g,
             ));
         }
+        if self.max_memory_bytes == Some(0) {
+            return Err(ParamError::new("max_memory_bytes", "must be positive", 0));
+        }
+        let key = "terminal_cost_g_per_soc";
         match (self.terminal_cost, self.terminal_cost_g_per_soc) {
             (TerminalSetting::Fixed, Some(g)) if g.is_finite() && g >= 0.0 => Ok(()),
-            (TerminalSetting::Fixed, Some(g)) => Err(format!(
-                "terminal_cost_g_per_soc must be finite and ≥ 0, found {g}"
+            (TerminalSetting::Fixed, Some(g)) => {
+                Err(ParamError::new(key, "must be finite and ≥ 0", g))
+            }
+            (TerminalSetting::Fixed, None) => Err(ParamError::new(
+                key,
+                "must be given with terminal_cost = \"fixed\"",
+                "none",
             )),
-            (TerminalSetting::Fixed, None) => {
-                Err("terminal_cost = \"fixed\" needs terminal_cost_g_per_soc".into())
-            }
-            (_, Some(_)) => {
-                Err("terminal_cost_g_per_soc is only read with terminal_cost = \"fixed\"".into())
-            }
+            (_, Some(g)) => Err(ParamError::new(
+                key,
+                "is only read with terminal_cost = \"fixed\"",
+                g,
+            )),
             _ => Ok(()),
         }
     }

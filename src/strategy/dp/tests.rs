@@ -457,31 +457,43 @@ fn an_unreachable_final_window_is_reported() {
 fn bad_values_are_refused_by_name() {
     type Edit = fn(&mut DpInput);
     let cases: [(Edit, &str); 8] = [
-        (|i| i.voc_v[1] = f64::NAN, "voc_v[1] = NaN"),
-        (|i| i.voc_v[0] = 0.0, "voc_v[0] = 0"),
-        (|i| i.r_charge_ohm[1] = -0.1, "r_charge_ohm[1] = -0.1"),
+        (
+            |i| i.voc_v[1] = f64::NAN,
+            "voc_v[1] must be finite and > 0 V, found NaN",
+        ),
+        (
+            |i| i.voc_v[0] = 0.0,
+            "voc_v[0] must be finite and > 0 V, found 0",
+        ),
+        (
+            |i| i.r_charge_ohm[1] = -0.1,
+            "r_charge_ohm[1] must be finite and ≥ 0 Ω, found -0.1",
+        ),
         (
             |i| i.r_discharge_ohm[0] = f64::INFINITY,
-            "r_discharge_ohm[0] = inf",
+            "r_discharge_ohm[0] must be finite and ≥ 0 Ω, found inf",
         ),
-        (|i| i.dt_s[3] = 0.0, "dt_s[3] = 0"),
+        (
+            |i| i.dt_s[3] = 0.0,
+            "dt_s[3] must be finite and > 0 s, found 0",
+        ),
         (
             |i| i.fuel_g_per_s[3 * 3 + 2] = -1.0,
-            "fuel_g_per_s[3, 2] = -1",
+            "fuel_g_per_s[3, 2] must be finite and ≥ 0 g/s",
         ),
         (
             |i| i.battery_power_w[4] = f64::NAN,
-            "battery_power_w[1, 1] = NaN",
+            "battery_power_w[1, 1] must be finite for a feasible control",
         ),
         (
             |i| i.current_max_charge_a = f64::NAN,
-            "current limits must be > 0 A",
+            "current_max_charge_a must be > 0 A (∞ for none), found NaN",
         ),
     ];
     for (edit, expected) in cases {
         let mut input = tiny((0.4, 0.6));
         edit(&mut input);
-        let message = input.validate().unwrap_err();
+        let message = input.validate().unwrap_err().to_string();
         assert!(message.contains(expected), "{message:?} lacks {expected:?}");
     }
     // NaN fuel marks an infeasible control, whatever its power.
