@@ -29,6 +29,11 @@
 //! ```
 #![warn(missing_docs)]
 
+/// The README's library example, compiled and run as a doctest.
+#[cfg(doctest)]
+#[doc = include_str!("../README.md")]
+struct ReadmeDoctests;
+
 pub mod benchmark;
 pub mod components;
 pub mod cycle;

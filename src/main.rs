@@ -200,7 +200,7 @@ enum Command {
 
 #[derive(Subcommand)]
 enum ProblemAction {
-    /// Write the embedded one-state DP problem of a vehicle and cycle (arrays in the README).
+    /// Write the embedded one-state DP problem of a vehicle and cycle (arrays in docs/formats.md).
     Export {
         /// A vehicle preset name or a path to a TOML file.
         #[arg(long)]

@@ -228,5 +228,7 @@ fn size_runs_from_the_cli_and_rejects_bad_costs() {
         ])
         .assert()
         .code(2)
-        .stderr(predicates::str::contains("battery_cost must be positive, found -5"));
+        .stderr(predicates::str::contains(
+            "battery_cost must be positive, found -5",
+        ));
 }

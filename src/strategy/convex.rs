@@ -802,7 +802,7 @@ impl Convex {
     /// ×σ, resistance ÷σ — minimising the fuel cost over `distance_km` (the
     /// cycle repeated) plus the battery's cost, for the modes of
     /// `mode_controls` and the fits of the preset's powertrain. The vehicle's
-    /// mass and the modes do not change with σ (stated in the README).
+    /// mass and the modes do not change with σ (stated in docs/strategies.md).
     pub fn size(
         &self,
         problem: &Problem,

@@ -18,7 +18,7 @@ pub fn problem(vehicle: &str, cycle: &str) -> Result<Problem, ProblemError> {
 }
 
 /// Every hybrid preset × standard cycle it can follow (the prius cannot
-/// follow US06: README "cannot follow"), with its problem.
+/// follow US06: the benchmark's "cannot follow"), with its problem.
 pub fn feasible_hybrid_problems() -> Vec<(&'static str, &'static str, Problem)> {
     let mut out = Vec::new();
     for vehicle in hevopt::vehicle::HYBRID_PRESETS {

@@ -41,8 +41,8 @@
 //! sizes it before a solve allocates it.
 //!
 //! **Refined stage grids, priced final SOC, engine state**: see
-//! `StageGrid`, [`TerminalSetting`] and [`DpInput::engine_start_g`]; the
-//! README's *Dynamic programming* section gives the measurements behind them.
+//! `StageGrid`, [`TerminalSetting`] and [`DpInput::engine_start_g`];
+//! docs/dp.md explains them, docs/benchmarks.md gives their measurements.
 //!
 //! **On the plant**: [`Dp`] replays its plan; when the plant (RC branches)
 //! misses the target window it re-solves with the final window shifted by the
