@@ -46,7 +46,7 @@ pub fn zero_rc_current(v: f64, r: f64, h: f64, p: f64) -> f64 {
 /// The constants of the zero-RC step that every strategy, DP's stage kernel,
 /// the convex program's data and the `.npz` share: with V_oc and R_0 at the
 /// step's SOC, the current is [`zero_rc_current`], it is feasible when
-/// [`Self::allows`] it, and the next SOC is [`Self::next_soc`] ((2.33) over
+/// [`ZeroRcLimits::allows`] it, and the next SOC is [`Self::next_soc`] ((2.33) over
 /// the step, the current held).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct ZeroRcStep {
