@@ -36,6 +36,13 @@ impl ParamError {
     }
 }
 
+/// The error's text, for loaders that report a message under their own key.
+impl From<ParamError> for String {
+    fn from(e: ParamError) -> Self {
+        e.to_string()
+    }
+}
+
 /// `[a, b]` as a user writes a pair.
 pub fn pair(a: f64, b: f64) -> String {
     format!("[{a}, {b}]")

@@ -150,7 +150,18 @@ pub struct BatterySystem {
     pub soc_max: f64,
 }
 
+/// Round-off slack of the closed SOC window \[unit SOC\]: a step that ends
+/// this close outside the window counts as inside (every strategy, DP and
+/// the replay use it).
+pub const SOC_WINDOW_SLACK: f64 = 1e-12;
+
 impl BatterySystem {
+    /// `soc` is inside the window \[soc_min, soc_max\] with [`SOC_WINDOW_SLACK`].
+    #[inline]
+    pub fn soc_window_holds(&self, soc: f64) -> bool {
+        soc >= self.soc_min - SOC_WINDOW_SLACK && soc <= self.soc_max + SOC_WINDOW_SLACK
+    }
+
     /// The (discharge, charge) power magnitudes \[W\] the zero-RC pack
     /// delivers and accepts everywhere in the SOC window: the smallest of
     /// [`Battery::power_limits_w`] on 101 points, an SOC-independent bound

@@ -21,6 +21,8 @@
 
 use serde::Serialize;
 
+use crate::param::ParamError;
+
 use super::map::{Axis, Map1, Map2, MapError};
 
 /// rpm per rad/s.
@@ -479,7 +481,7 @@ impl Willans {
     }
 
     /// Checks the parameters are physical.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), ParamError> {
         let checks: [(&str, f64, f64, f64); 10] = [
             ("displacement_l", self.displacement_l, 0.05, 20.0),
             ("stroke_mm", self.stroke_mm, 20.0, 300.0),
@@ -509,7 +511,7 @@ impl Willans {
         ];
         for (key, v, lo, hi) in checks {
             if !(v.is_finite() && v >= lo && v <= hi) {
-                return Err(format!("{key} = {v} is outside [{lo}, {hi}]"));
+                return Err(ParamError::new(key, format!("must be in [{lo}, {hi}]"), v));
             }
         }
         Ok(())
@@ -529,11 +531,11 @@ impl Willans {
         let lo = idle_radps.min(max_torque.axis().min());
         let speeds = Axis::linspace(lo, w_hi, 41).map_err(|p| MapError {
             map: name.into(),
-            problem: p,
+            problem: p.to_string(),
         })?;
         let torques = Axis::linspace(0.0, max_torque.max_value(), 41).map_err(|p| MapError {
             map: name.into(),
-            problem: p,
+            problem: p.to_string(),
         })?;
         let fuel_map = Map2::from_fn(
             name,

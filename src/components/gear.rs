@@ -10,6 +10,7 @@
 //! (f → b) T_f = ratio·T_b/η. The loss (2.19) is positive in both directions:
 //! ω_b·T_b·(1 − η) or −ω_f·T_f·(1 − η).
 
+use crate::param::ParamError;
 use serde::Serialize;
 
 /// Operating point of both shafts of a gear and its loss.
@@ -38,13 +39,15 @@ pub struct Gear {
 
 impl Gear {
     /// A gear; `ratio` > 0, `efficiency` ∈ (0, 1].
-    pub fn new(ratio: f64, efficiency: f64) -> Result<Self, String> {
+    pub fn new(ratio: f64, efficiency: f64) -> Result<Self, ParamError> {
         if !(ratio.is_finite() && ratio > 0.0) {
-            return Err(format!("gear ratio must be positive, found {ratio}"));
+            return Err(ParamError::new("ratio", "must be positive", ratio));
         }
         if !(efficiency > 0.0 && efficiency <= 1.0) {
-            return Err(format!(
-                "gear efficiency must be in (0, 1], found {efficiency}"
+            return Err(ParamError::new(
+                "efficiency",
+                "must be in (0, 1]",
+                efficiency,
             ));
         }
         Ok(Self { ratio, efficiency })
@@ -104,22 +107,29 @@ impl Gearbox {
         ratios: &[f64],
         efficiencies: &[f64],
         shift: Option<ShiftSchedule>,
-    ) -> Result<Self, String> {
+    ) -> Result<Self, ParamError> {
         if ratios.is_empty() {
-            return Err("a gearbox needs at least one gear".into());
+            return Err(ParamError::new(
+                "ratios",
+                "must have at least one gear",
+                "none",
+            ));
         }
         if ratios.windows(2).any(|w| w[1] >= w[0]) {
-            return Err(format!(
-                "gear ratios must decrease from first gear up, found {ratios:?}"
+            return Err(ParamError::new(
+                "ratios",
+                "must decrease from first gear up",
+                format!("{ratios:?}"),
             ));
         }
         let eff = match efficiencies.len() {
             1 => vec![efficiencies[0]; ratios.len()],
             n if n == ratios.len() => efficiencies.to_vec(),
             n => {
-                return Err(format!(
-                    "{n} efficiencies for {} gears: give one, or one per gear",
-                    ratios.len()
+                return Err(ParamError::new(
+                    "efficiency",
+                    format!("must have one value, or one per gear ({})", ratios.len()),
+                    format!("{n} values"),
                 ));
             }
         };
@@ -127,7 +137,19 @@ impl Gearbox {
             .iter()
             .zip(&eff)
             .enumerate()
-            .map(|(i, (&r, &e))| Gear::new(r, e).map_err(|m| format!("gear {}: {m}", i + 1)))
+            .map(|(i, (&r, &e))| {
+                Gear::new(r, e).map_err(|error| ParamError {
+                    key: format!(
+                        "{}[{i}]",
+                        if error.key == "ratio" {
+                            "ratios"
+                        } else {
+                            "efficiency"
+                        }
+                    ),
+                    ..error
+                })
+            })
             .collect::<Result<Vec<_>, _>>()?;
         Ok(Self { gears, shift })
     }
@@ -170,23 +192,33 @@ pub struct ShiftSchedule {
 
 impl ShiftSchedule {
     /// Validates: downshift lines below the upshift lines, all positive.
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), ParamError> {
         let s = self;
-        let all = [
-            s.upshift_low_load_radps,
-            s.upshift_full_load_radps,
-            s.downshift_low_load_radps,
-            s.downshift_full_load_radps,
-        ];
-        if all.iter().any(|&v| !(v.is_finite() && v > 0.0)) {
-            return Err("shift speeds must be positive".into());
+        let rpm = |radps: f64| radps * 30.0 / std::f64::consts::PI;
+        for (key, v) in [
+            ("upshift_rpm", s.upshift_low_load_radps),
+            ("upshift_rpm", s.upshift_full_load_radps),
+            ("downshift_rpm", s.downshift_low_load_radps),
+            ("downshift_rpm", s.downshift_full_load_radps),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(ParamError::new(key, "must be positive", rpm(v)));
+            }
         }
-        if s.downshift_low_load_radps >= s.upshift_low_load_radps
-            || s.downshift_full_load_radps >= s.upshift_full_load_radps
-        {
-            return Err(
-                "each downshift speed must be below the upshift speed at the same load".into(),
-            );
+        for (down, up) in [
+            (s.downshift_low_load_radps, s.upshift_low_load_radps),
+            (s.downshift_full_load_radps, s.upshift_full_load_radps),
+        ] {
+            if down >= up {
+                return Err(ParamError::new(
+                    "downshift_rpm",
+                    format!(
+                        "must be below the upshift speed at the same load ({:.0} rpm)",
+                        rpm(up)
+                    ),
+                    format!("{:.0}", rpm(down)),
+                ));
+            }
         }
         Ok(())
     }

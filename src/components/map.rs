@@ -9,6 +9,8 @@
 use ndarray::{Array1, Array2};
 use serde::{Deserialize, Serialize};
 
+use crate::param::ParamError;
+
 /// Relative slack past the ends of an axis that still counts as inside.
 const EDGE_TOLERANCE: f64 = 1e-9;
 
@@ -44,23 +46,31 @@ pub struct MapError {
 pub struct Axis(Vec<f64>);
 
 impl TryFrom<Vec<f64>> for Axis {
-    type Error = String;
-    fn try_from(values: Vec<f64>) -> Result<Self, String> {
+    type Error = ParamError;
+    fn try_from(values: Vec<f64>) -> Result<Self, ParamError> {
         if values.len() < 2 {
-            return Err(format!(
-                "an axis needs at least 2 points, found {}",
-                values.len()
+            return Err(ParamError::new(
+                "axis",
+                "needs at least 2 points",
+                values.len(),
             ));
         }
         if let Some(i) = values.iter().position(|x| !x.is_finite()) {
-            return Err(format!("axis point {} is not finite", i + 1));
+            return Err(ParamError::new(
+                format!("axis point {}", i + 1),
+                "must be finite",
+                values[i],
+            ));
         }
         if let Some(i) = values.windows(2).position(|w| w[1] <= w[0]) {
-            return Err(format!(
-                "axis must be strictly increasing, but point {} ({}) follows {}",
-                i + 2,
+            return Err(ParamError::new(
+                format!("axis point {}", i + 2),
+                format!(
+                    "must be above point {} ({}): an axis must be strictly increasing",
+                    i + 1,
+                    values[i]
+                ),
                 values[i + 1],
-                values[i]
             ));
         }
         Ok(Self(values))
@@ -75,12 +85,12 @@ impl From<Axis> for Vec<f64> {
 
 impl Axis {
     /// Validated axis.
-    pub fn new(values: Vec<f64>) -> Result<Self, String> {
+    pub fn new(values: Vec<f64>) -> Result<Self, ParamError> {
         Self::try_from(values)
     }
 
     /// Uniform axis of `n ≥ 2` points from `lo` to `hi` (> `lo`).
-    pub fn linspace(lo: f64, hi: f64, n: usize) -> Result<Self, String> {
+    pub fn linspace(lo: f64, hi: f64, n: usize) -> Result<Self, ParamError> {
         let n = n.max(2);
         Self::new(
             (0..n)

@@ -17,6 +17,7 @@
 //! classic loss split P_loss = k_cu·T² + k_fe·ω + k_w·ω³ + P_0 (copper, iron,
 //! windage and constant losses), so P_elec = T·ω + P_loss.
 
+use crate::param::ParamError;
 use serde::Serialize;
 
 use super::engine::RPM_PER_RADPS;
@@ -208,9 +209,9 @@ impl ElectricMachine {
         inertia_kg_m2: f64,
         electric_power_w: impl Fn(f64, f64) -> f64,
     ) -> Result<Self, MapError> {
-        let e = |p: String| MapError {
+        let e = |p: ParamError| MapError {
             map: name.into(),
-            problem: p,
+            problem: p.to_string(),
         };
         let speeds = Axis::linspace(0.0, max_speed_radps, 41).map_err(e)?;
         let torques = Axis::linspace(-peak_torque_nm, peak_torque_nm, 81).map_err(e)?;

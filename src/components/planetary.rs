@@ -12,6 +12,20 @@
 
 use serde::Serialize;
 
+use crate::param::ParamError;
+
+/// A call of [`Planetary::speeds`] or [`Planetary::torques`] with the wrong
+/// number of known shafts.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum ShaftsGiven {
+    /// The speeds need exactly two known shafts (2.21).
+    #[error("planetary speeds: give exactly two of sun, carrier, ring")]
+    NotTwoSpeeds,
+    /// The torques need exactly one known shaft (2.23a)–(2.23b).
+    #[error("planetary torques: give exactly one of sun, carrier, ring")]
+    NotOneTorque,
+}
+
 /// A planetary gear set.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Planetary {
@@ -34,10 +48,19 @@ pub struct Shafts {
 
 impl Planetary {
     /// A gear set; the ring has more teeth than the sun.
-    pub fn new(sun_teeth: u32, ring_teeth: u32) -> Result<Self, String> {
-        if sun_teeth == 0 || ring_teeth <= sun_teeth {
-            return Err(format!(
-                "planetary: need 0 < sun teeth < ring teeth, found sun {sun_teeth}, ring {ring_teeth}"
+    pub fn new(sun_teeth: u32, ring_teeth: u32) -> Result<Self, ParamError> {
+        if sun_teeth == 0 {
+            return Err(ParamError::new(
+                "sun_teeth",
+                "must be at least 1",
+                sun_teeth,
+            ));
+        }
+        if ring_teeth <= sun_teeth {
+            return Err(ParamError::new(
+                "ring_teeth",
+                format!("must be more than sun_teeth = {sun_teeth}"),
+                ring_teeth,
             ));
         }
         Ok(Self {
@@ -79,7 +102,7 @@ impl Planetary {
         sun: Option<f64>,
         carrier: Option<f64>,
         ring: Option<f64>,
-    ) -> Result<Shafts, String> {
+    ) -> Result<Shafts, ShaftsGiven> {
         let r = self.rho();
         match (sun, carrier, ring) {
             (Some(s), Some(c), None) => Ok(Shafts {
@@ -97,7 +120,7 @@ impl Planetary {
                 carrier: c,
                 ring: g,
             }),
-            _ => Err("planetary speeds: give exactly two of sun, carrier, ring".into()),
+            _ => Err(ShaftsGiven::NotTwoSpeeds),
         }
     }
 
@@ -107,13 +130,13 @@ impl Planetary {
         sun: Option<f64>,
         carrier: Option<f64>,
         ring: Option<f64>,
-    ) -> Result<Shafts, String> {
+    ) -> Result<Shafts, ShaftsGiven> {
         let r = self.rho();
         let ring = match (sun, carrier, ring) {
             (Some(s), None, None) => s / r,
             (None, Some(c), None) => c / (1.0 + r),
             (None, None, Some(g)) => g,
-            _ => return Err("planetary torques: give exactly one of sun, carrier, ring".into()),
+            _ => return Err(ShaftsGiven::NotOneTorque),
         };
         Ok(Shafts {
             sun: r * ring,

@@ -19,6 +19,8 @@
 
 use serde::Serialize;
 
+use crate::param::ParamError;
+
 /// The reference cold temperature of the friction multiplier: FTP test cells
 /// run at 20–30 °C (40 CFR 86.130), nominally 25 °C \[°C\].
 pub const COLD_REFERENCE_C: f64 = 25.0;
@@ -68,7 +70,7 @@ impl EngineThermal {
     }
 
     /// Checks the parameters (the TOML keys, in their units, name them).
-    pub fn validate(&self) -> Result<(), String> {
+    pub fn validate(&self) -> Result<(), ParamError> {
         let checks = [
             (
                 "heat_capacity_kj_per_k",
@@ -103,14 +105,15 @@ impl EngineThermal {
         ];
         for (key, v, ok) in checks {
             if !(v.is_finite() && ok) {
-                return Err(format!("{key} = {v} is out of its range"));
+                return Err(ParamError::new(key, "is out of its range", v));
             }
         }
         // Otherwise the rule would keep the engine on for good.
         if !(self.engine_on_below_c.is_finite() && self.engine_on_below_c < self.thermostat_c) {
-            return Err(format!(
-                "engine_on_below_c = {} must be below thermostat_c = {}",
-                self.engine_on_below_c, self.thermostat_c
+            return Err(ParamError::new(
+                "engine_on_below_c",
+                format!("must be below thermostat_c = {}", self.thermostat_c),
+                self.engine_on_below_c,
             ));
         }
         Ok(())
@@ -181,10 +184,6 @@ mod tests {
             cold_friction_multiplier: 0.5,
             ..e
         };
-        assert!(
-            bad.validate()
-                .unwrap_err()
-                .contains("cold_friction_multiplier")
-        );
+        assert_eq!(bad.validate().unwrap_err().key, "cold_friction_multiplier");
     }
 }

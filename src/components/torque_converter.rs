@@ -56,6 +56,20 @@ fn quad(c: [f64; 3], wp: f64, wt: f64) -> f64 {
     c[0] * wp * wp + c[1] * wp * wt + c[2] * wt * wt
 }
 
+/// Why [`Kotwicki::fit`] cannot fit the tables.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum KotwickiFitError {
+    /// The capacity table does not cover a speed ratio of the torque-ratio table.
+    #[error("capacity factor: {0}")]
+    Capacity(super::map::OutOfRange),
+    /// A range (converter or coupling) has fewer than 3 table points.
+    #[error("at least 3 table points are needed in each range, found {0}")]
+    TooFewPoints(usize),
+    /// The points of a range are degenerate (a quadratic is not determined).
+    #[error("table points are degenerate")]
+    Degenerate,
+}
+
 impl Kotwicki {
     /// (T_p, T_t) at pump and turbine speeds.
     pub fn torques(&self, wp: f64, wt: f64) -> (f64, f64) {
@@ -75,7 +89,7 @@ impl Kotwicki {
         torque_ratio: &Map1,
         capacity_rpm_per_sqrt_nm: &Map1,
         coupling_speed_ratio: f64,
-    ) -> Result<(Self, f64), String> {
+    ) -> Result<(Self, f64), KotwickiFitError> {
         // At unit pump speed (1 rad/s): T_p = (1/K)², T_t = MR·T_p, and the
         // model reads T_p = a₁ + a₂·SR + a₃·SR² (K converted to rad/s).
         let mut conv = Vec::new();
@@ -83,7 +97,7 @@ impl Kotwicki {
         for (i, &sr) in torque_ratio.axis().values().iter().enumerate() {
             let k = capacity_rpm_per_sqrt_nm
                 .eval(sr)
-                .map_err(|e| e.to_string())?
+                .map_err(KotwickiFitError::Capacity)?
                 / RPM_PER_RADPS;
             let tp = 1.0 / (k * k);
             let tt = torque_ratio.values()[i] * tp;
@@ -93,9 +107,9 @@ impl Kotwicki {
                 coup.push((sr, tp, tt));
             }
         }
-        let solve = |pts: &[(f64, f64)]| -> Result<[f64; 3], String> {
+        let solve = |pts: &[(f64, f64)]| -> Result<[f64; 3], KotwickiFitError> {
             if pts.len() < 3 {
-                return Err("at least 3 table points are needed in each range".into());
+                return Err(KotwickiFitError::TooFewPoints(pts.len()));
             }
             // Fit y = d₀ + d₁u + d₂u² in the centred, scaled variable u = (x − m)/h
             // (well conditioned even for closely spaced points), then expand to
@@ -119,7 +133,7 @@ impl Kotwicki {
                     b[r] += phi[r] * y;
                 }
             }
-            let d = solve3(a, b).ok_or_else(|| "table points are degenerate".to_string())?;
+            let d = solve3(a, b).ok_or(KotwickiFitError::Degenerate)?;
             Ok([
                 d[0] - d[1] * m / h + d[2] * m * m / (h * h),
                 d[1] / h - 2.0 * d[2] * m / (h * h),

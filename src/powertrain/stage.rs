@@ -113,6 +113,12 @@ impl StageTable {
         table
     }
 
+    /// Controls the table has at step k (what a scan over them evaluates).
+    pub fn entries(&self, k: usize) -> u64 {
+        let row = &self.fuel_g_per_s[k * self.n_controls..(k + 1) * self.n_controls];
+        row.iter().filter(|f| !f.is_nan()).count() as u64
+    }
+
     /// Fuel rate and battery power of (k, u), `None` if infeasible.
     #[inline]
     pub fn get(&self, k: usize, u: usize) -> Option<(f64, f64)> {

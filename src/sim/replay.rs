@@ -275,7 +275,7 @@ pub fn replay(
             *s = next;
             soc_lo = soc_lo.min(s.soc);
             soc_hi = soc_hi.max(s.soc);
-            if s.soc < b.soc_min - 1e-12 || s.soc > b.soc_max + 1e-12 {
+            if !b.soc_window_holds(s.soc) {
                 window_violations += 1;
             }
         }

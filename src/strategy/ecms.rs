@@ -120,21 +120,18 @@ pub(crate) fn best_control(
     s_charge: f64,
     evaluations: &mut u64,
 ) -> Option<(usize, f64)> {
-    let t = &problem.table;
     let lhv = problem.lhv_j_per_g();
+    *evaluations += problem.table.entries(k);
     let mut best: Option<(f64, usize, f64)> = None;
-    for u in 0..t.n_controls {
-        let Some((fuel, p)) = t.get(k, u) else {
-            continue;
+    for c in problem.candidates(k, soc) {
+        let s = if c.battery_power_w >= 0.0 {
+            s_discharge
+        } else {
+            s_charge
         };
-        *evaluations += 1;
-        let Some((next, p_ech)) = problem.next_soc_ech(k, soc, p) else {
-            continue;
-        };
-        let s = if p >= 0.0 { s_discharge } else { s_charge };
-        let cost = fuel + s * p_ech / lhv;
+        let cost = c.fuel_g_per_s + s * c.electrochemical_power_w / lhv;
         if best.is_none_or(|b| cost < b.0) {
-            best = Some((cost, u, next));
+            best = Some((cost, c.control, c.soc_next));
         }
     }
     best.map(|b| (b.1, b.2))

@@ -234,7 +234,7 @@ impl Problem {
             Some(b) => {
                 let step = b.pack.step_rint(soc, p, self.table.dt_s[k]).ok()?;
                 let next = step.soc_next;
-                (next >= b.soc_min - 1e-12 && next <= b.soc_max + 1e-12)
+                b.soc_window_holds(next)
                     .then_some((next, step.open_circuit_v * step.current_a))
             }
         }
@@ -244,14 +244,43 @@ impl Problem {
     /// with power `p` over step k: the next SOC, or `None` if infeasible.
     #[inline]
     pub fn next_soc(&self, k: usize, soc: f64, p: f64) -> Option<f64> {
-        match &self.vehicle.battery {
-            None => Some(soc),
-            Some(b) => {
-                let next = b.pack.step_rint(soc, p, self.table.dt_s[k]).ok()?.soc_next;
-                (next >= b.soc_min - 1e-12 && next <= b.soc_max + 1e-12).then_some(next)
-            }
-        }
+        self.next_soc_ech(k, soc, p).map(|(next, _)| next)
     }
+
+    /// The controls of step k the stage table has whose battery step from
+    /// `soc` keeps the battery's limits and ends in the SOC window, in control
+    /// order: the one scan of every strategy that picks a control per step.
+    /// Without a battery the SOC stays.
+    #[inline]
+    pub fn candidates(&self, k: usize, soc: f64) -> impl Iterator<Item = Candidate> + '_ {
+        (0..self.table.n_controls).filter_map(move |u| {
+            let (fuel_g_per_s, battery_power_w) = self.table.get(k, u)?;
+            let (soc_next, electrochemical_power_w) = self.next_soc_ech(k, soc, battery_power_w)?;
+            Some(Candidate {
+                control: u,
+                fuel_g_per_s,
+                battery_power_w,
+                electrochemical_power_w,
+                soc_next,
+            })
+        })
+    }
+}
+
+/// A control the stage table has at a step and the battery can follow from
+/// a SOC ([`Problem::candidates`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Candidate {
+    /// Control index u.
+    pub control: usize,
+    /// ṁ_f \[g/s\].
+    pub fuel_g_per_s: f64,
+    /// Battery terminal power \[W\], positive = discharge.
+    pub battery_power_w: f64,
+    /// V_oc·I, the electrochemical power the SOC equation sees \[W\].
+    pub electrochemical_power_w: f64,
+    /// SOC after the step.
+    pub soc_next: f64,
 }
 
 /// A plan and the facts of how it was found.

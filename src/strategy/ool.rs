@@ -112,25 +112,20 @@ impl Strategy for OolRule {
                 .clamp(-p.max_charge_power_kw, p.max_charge_power_kw)
                 * 1e3;
             let pick = |engine: bool, evaluations: &mut u64| -> Option<(usize, f64)> {
+                *evaluations += t.entries(k);
                 let mut best: Option<((f64, f64), usize, f64)> = None;
-                for u in 0..t.n_controls {
-                    let Some((fuel, pb)) = t.get(k, u) else {
-                        continue;
-                    };
-                    *evaluations += 1;
-                    if problem.powertrain.describe(d, u).engine_on != engine {
+                for c in problem.candidates(k, soc) {
+                    if problem.powertrain.describe(d, c.control).engine_on != engine {
                         continue;
                     }
-                    let Some(next) = problem.next_soc(k, soc, pb) else {
-                        continue;
-                    };
+                    let (pb, fuel) = (c.battery_power_w, c.fuel_g_per_s);
                     let key = if engine {
                         ((pb + p_chg).abs(), fuel)
                     } else {
                         (pb, fuel)
                     };
                     if best.is_none_or(|b| key < b.0) {
-                        best = Some((key, u, next));
+                        best = Some((key, c.control, c.soc_next));
                     }
                 }
                 best.map(|b| (b.1, b.2))

@@ -97,18 +97,12 @@ impl Pmp {
                 lambda *= after / before;
             }
             let dt = t.dt_s[k];
+            *evaluations += t.entries(k);
             let mut best: Option<(f64, usize, f64, f64)> = None;
-            for u in 0..t.n_controls {
-                let Some((fuel, p)) = t.get(k, u) else {
-                    continue;
-                };
-                *evaluations += 1;
-                let Some(next) = problem.next_soc(k, soc, p) else {
-                    continue;
-                };
-                let h = fuel + lambda * (next - soc) / dt;
+            for c in problem.candidates(k, soc) {
+                let h = c.fuel_g_per_s + lambda * (c.soc_next - soc) / dt;
                 if best.is_none_or(|b| h < b.0) {
-                    best = Some((h, u, next, p));
+                    best = Some((h, c.control, c.soc_next, c.battery_power_w));
                 }
             }
             let (_, u, next, p) = best.ok_or(StrategyError::NoControl {

@@ -86,7 +86,7 @@ impl Stage {
 }
 
 /// Round-off slack of the closed SOC windows and intervals.
-pub(super) const EPS: f64 = 1e-12;
+pub(super) const EPS: f64 = crate::vehicle::SOC_WINDOW_SLACK;
 
 /// A query this close to a node (in cell fractions) takes the node's value,
 /// so transitions that land on grid points stay exact.
