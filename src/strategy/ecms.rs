@@ -198,98 +198,200 @@ pub(crate) struct Found {
     pub iterations: usize,
 }
 
+/// What planning with one schedule gives on the plant.
+enum Trial {
+    /// A plan over the whole cycle and g = SOC_final − target on the plant.
+    Ends { g: f64, controls: Vec<usize> },
+    /// The plan ran out of the SOC window before the end, below or above.
+    LeftWindow { below: bool },
+}
+
+impl Trial {
+    /// g for the root search. A plan that ran out of the window counts as
+    /// ending at SOC −1 (below) or 2 (above), beyond any window: it brackets
+    /// the root on its side all the same.
+    fn g(&self, target: f64) -> f64 {
+        match self {
+            Self::Ends { g, .. } => *g,
+            Self::LeftWindow { below: true } => -1.0 - target,
+            Self::LeftWindow { below: false } => 2.0 - target,
+        }
+    }
+
+    /// The plan, where it covers the cycle.
+    fn controls(&self) -> Option<&[usize]> {
+        match self {
+            Self::Ends { controls, .. } => Some(controls),
+            Self::LeftWindow { .. } => None,
+        }
+    }
+
+    /// Within the tolerance: a plan that covers the cycle and ends in the
+    /// target window.
+    fn hits(&self, tol: f64) -> bool {
+        matches!(self, Self::Ends { g, .. } if g.abs() <= tol)
+    }
+
+    /// For the error message.
+    fn describe(&self) -> String {
+        match self {
+            Self::Ends { g, .. } => format!("{g:+.5}"),
+            Self::LeftWindow { below: true } => "a plan that leaves the SOC window below".into(),
+            Self::LeftWindow { below: false } => "a plan that leaves the SOC window above".into(),
+        }
+    }
+
+    fn into_found(self, x: f64, iterations: usize) -> Found {
+        let controls = match self {
+            Self::Ends { controls, .. } => controls,
+            Self::LeftWindow { .. } => unreachable!("only a hit is found"),
+        };
+        Found {
+            x,
+            controls,
+            iterations,
+        }
+    }
+}
+
+/// The search's problem, its planner and the observer it reports to.
+struct Search<'a, P> {
+    problem: &'a Problem,
+    target: f64,
+    tol: f64,
+    max_iterations: usize,
+    plan: P,
+    observer: &'a mut dyn Observer,
+}
+
+impl<P> Search<'_, P>
+where
+    P: FnMut(f64, f64, usize) -> Result<Vec<usize>, StrategyError>,
+{
+    /// Plans with `(x_before, x_after, k)` and replays the plan on the plant.
+    fn trial(&mut self, sched: (f64, f64, usize), i: usize) -> Result<Trial, StrategyError> {
+        let trial = match (self.plan)(sched.0, sched.1, sched.2) {
+            Ok(controls) => Trial::Ends {
+                g: plant_soc_final(self.problem, &controls)? - self.target,
+                controls,
+            },
+            Err(StrategyError::NoControl { soc, .. }) => Trial::LeftWindow {
+                below: soc < self.target,
+            },
+            Err(e) => return Err(e),
+        };
+        let soc_final = trial.g(self.target) + self.target;
+        self.observer.on_iteration(i, sched.1, soc_final);
+        self.observer
+            .on_progress((i as f64 / self.max_iterations as f64).min(1.0));
+        Ok(trial)
+    }
+}
+
+/// Where the regula falsi stopped without a hit: x_lo < x_hi a hair apart,
+/// the final SOC below the target at x_lo and above it at x_hi.
+struct Jump {
+    lo: f64,
+    hi: f64,
+    at_lo: Trial,
+    at_hi: Trial,
+    iterations: usize,
+}
+
 /// Regula falsi with the Illinois modification on g(x) = SOC_final(x) −
 /// target, g increasing in x, over `[lo, hi]`; `what` names x in messages.
 /// `plan(x_before, x_after, k)` plans with x_before for the steps before k and
 /// x_after from k on; a constant x is `plan(x, x, 0)`. Where g jumps across
-/// zero, the two sides are time-shared (module docs).
+/// zero, the two sides are time-shared, then their decisions mixed (module docs).
 pub(crate) fn illinois(
     problem: &Problem,
-    [mut lo, mut hi]: [f64; 2],
+    bracket: [f64; 2],
     max_iterations: usize,
     what: &str,
     observer: &mut dyn Observer,
-    mut plan: impl FnMut(f64, f64, usize) -> Result<Vec<usize>, StrategyError>,
+    plan: impl FnMut(f64, f64, usize) -> Result<Vec<usize>, StrategyError>,
 ) -> Result<Found, StrategyError> {
-    let tol = problem.soc_tolerance;
-    let target = problem.soc_target;
-    let n = problem.table.n_steps;
-    // A candidate whose SOC runs out of the window before the end counts as
-    // ending on that side of the target (it brackets the root all the same).
-    let mut eval = |sched: (f64, f64, usize),
-                    i: usize,
-                    observer: &mut dyn Observer|
-     -> Result<(f64, Vec<usize>), StrategyError> {
-        let (soc, controls) = match plan(sched.0, sched.1, sched.2) {
-            Ok(controls) => (plant_soc_final(problem, &controls)?, controls),
-            Err(StrategyError::NoControl { soc, .. }) => {
-                (if soc < target { -1.0 } else { 2.0 }, Vec::new())
-            }
-            Err(e) => return Err(e),
-        };
-        observer.on_iteration(i, sched.1, soc);
-        observer.on_progress((i as f64 / max_iterations as f64).min(1.0));
-        Ok((soc - target, controls))
+    let mut search = Search {
+        problem,
+        target: problem.soc_target,
+        tol: problem.soc_tolerance,
+        max_iterations,
+        plan,
+        observer,
     };
-    let ok = |g: f64, c: &Vec<usize>| g.abs() <= tol && !c.is_empty();
-    let (mut g_lo, mut c_lo) = eval((lo, lo, 0), 0, observer)?;
-    if ok(g_lo, &c_lo) {
-        return Ok(Found {
-            x: lo,
-            controls: c_lo,
-            iterations: 1,
-        });
+    let mut jump = match regula_falsi(&mut search, bracket, what)? {
+        Ok(found) => return Ok(found),
+        Err(jump) => jump,
+    };
+    if let Some(found) = time_share(&mut search, &mut jump)? {
+        return Ok(found);
     }
+    if let Some(found) = mix_decisions(&mut search, &mut jump)? {
+        return Ok(found);
+    }
+    let (target, tol) = (search.target, search.tol);
+    Err(StrategyError::Search(format!(
+        "no {what} in the bracket reaches the target SOC {target:.4} within {tol}: the final SOC jumps across it near \
+         {what} = {:.6} (from {} to {}), and neither time-sharing the two sides nor mixing their decisions closes the gap",
+        jump.lo,
+        jump.at_lo.describe(),
+        jump.at_hi.describe()
+    )))
+}
+
+/// The bracket's ends, then regula falsi with the Illinois modification: a
+/// hit, or the jump it narrowed down to.
+fn regula_falsi<P>(
+    search: &mut Search<'_, P>,
+    [mut lo, mut hi]: [f64; 2],
+    what: &str,
+) -> Result<Result<Found, Jump>, StrategyError>
+where
+    P: FnMut(f64, f64, usize) -> Result<Vec<usize>, StrategyError>,
+{
+    let (target, tol) = (search.target, search.tol);
+    let mut at_lo = search.trial((lo, lo, 0), 0)?;
+    if at_lo.hits(tol) {
+        return Ok(Ok(at_lo.into_found(lo, 1)));
+    }
+    let mut g_lo = at_lo.g(target);
     if g_lo > 0.0 {
         return Err(StrategyError::Search(format!(
             "even the lower bound {what} = {lo} of the bracket ends above the target SOC {target:.4} (at {:.4}): lower the bracket",
             g_lo + target
         )));
     }
-    let (mut g_hi, mut c_hi) = eval((hi, hi, 0), 1, observer)?;
-    if ok(g_hi, &c_hi) {
-        return Ok(Found {
-            x: hi,
-            controls: c_hi,
-            iterations: 2,
-        });
+    let mut at_hi = search.trial((hi, hi, 0), 1)?;
+    if at_hi.hits(tol) {
+        return Ok(Ok(at_hi.into_found(hi, 2)));
     }
+    let mut g_hi = at_hi.g(target);
     if g_hi < 0.0 {
         return Err(StrategyError::Search(format!(
             "even the upper bound {what} = {hi} of the bracket ends below the target SOC {target:.4} (or runs out of charge): raise the bracket"
         )));
     }
     let mut side = 0i8; // which end was kept last: -1 low, +1 high
-    let (mut true_lo, mut true_hi) = (g_lo, g_hi); // g at the ends, without the Illinois halving
     let mut iterations = 2;
-    for i in 2..max_iterations + 2 {
+    for i in 2..search.max_iterations + 2 {
         iterations = i + 1;
         let mut x = hi - g_hi * (hi - lo) / (g_hi - g_lo);
         if !(x > lo && x < hi && x.is_finite()) {
             x = 0.5 * (lo + hi);
         }
-        let (g, controls) = eval((x, x, 0), i, observer)?;
-        if ok(g, &controls) {
-            return Ok(Found {
-                x,
-                controls,
-                iterations,
-            });
+        let trial = search.trial((x, x, 0), i)?;
+        if trial.hits(tol) {
+            return Ok(Ok(trial.into_found(x, iterations)));
         }
+        let g = trial.g(target);
         if g < 0.0 {
-            lo = x;
-            g_lo = g;
-            true_lo = g;
-            c_lo = controls;
+            (lo, g_lo, at_lo) = (x, g, trial);
             if side == -1 {
                 g_hi *= 0.5;
             }
             side = -1;
         } else {
-            hi = x;
-            g_hi = g;
-            true_hi = g;
-            c_hi = controls;
+            (hi, g_hi, at_hi) = (x, g, trial);
             if side == 1 {
                 g_lo *= 0.5;
             }
@@ -299,115 +401,151 @@ pub(crate) fn illinois(
             break;
         }
     }
-    // Time-sharing across the jump: x_hi before step k, x_lo after; g rises with k.
-    if true_lo < 0.0 && true_hi > 0.0 {
-        let (mut k_lo, mut k_hi) = (0usize, n);
-        while k_hi - k_lo > 1 {
-            let k = (k_lo + k_hi) / 2;
-            iterations += 1;
-            let (g, controls) = eval((hi, lo, k), iterations, observer)?;
-            if ok(g, &controls) {
-                let x = (k as f64 * hi + (n - k) as f64 * lo) / n as f64;
-                return Ok(Found {
-                    x,
-                    controls,
-                    iterations,
-                });
-            }
-            if g < 0.0 {
-                k_lo = k;
-            } else {
-                k_hi = k;
-            }
-        }
+    Ok(Err(Jump {
+        lo,
+        hi,
+        at_lo,
+        at_hi,
+        iterations,
+    }))
+}
+
+/// Time-sharing across the jump: x_hi before step k, x_lo after, k by
+/// bisection (g rises with k).
+fn time_share<P>(
+    search: &mut Search<'_, P>,
+    jump: &mut Jump,
+) -> Result<Option<Found>, StrategyError>
+where
+    P: FnMut(f64, f64, usize) -> Result<Vec<usize>, StrategyError>,
+{
+    let (target, tol) = (search.target, search.tol);
+    if !(jump.at_lo.g(target) < 0.0 && jump.at_hi.g(target) > 0.0) {
+        return Ok(None);
     }
-    // Mixing the decisions of the two sides: the plans at x_lo and x_hi differ
-    // at a set of steps where the two minimisations (nearly) tie; taking x_hi's
-    // decision at the first j of them and x_lo's elsewhere moves the final SOC
-    // from one side to the other in steps of one decision's SOC change.
-    if true_lo < 0.0 && true_hi > 0.0 && c_lo.len() == n && c_hi.len() == n {
-        let differ: Vec<usize> = (0..n).filter(|&k| c_lo[k] != c_hi[k]).collect();
-        let mixed = |j: usize| {
-            let mut c = c_lo.clone();
-            for &k in &differ[..j] {
-                c[k] = c_hi[k];
-            }
-            c
-        };
-        let (mut j_lo, mut j_hi) = (0usize, differ.len());
-        while j_hi - j_lo > 1 {
-            let j = (j_lo + j_hi) / 2;
-            iterations += 1;
-            let controls = mixed(j);
-            let g = plant_soc_final(problem, &controls)? - target;
-            observer.on_iteration(iterations, hi, g + target);
-            if g.abs() <= tol {
-                let x = lo + (hi - lo) * j as f64 / differ.len() as f64;
-                return Ok(Found {
-                    x,
-                    controls,
-                    iterations,
-                });
-            }
-            if g < 0.0 {
-                j_lo = j;
-            } else {
-                j_hi = j;
-            }
+    let n = search.problem.table.n_steps;
+    let (lo, hi) = (jump.lo, jump.hi);
+    let (mut k_lo, mut k_hi) = (0usize, n);
+    while k_hi - k_lo > 1 {
+        let k = (k_lo + k_hi) / 2;
+        jump.iterations += 1;
+        let trial = search.trial((hi, lo, k), jump.iterations)?;
+        if trial.hits(tol) {
+            let x = (k as f64 * hi + (n - k) as f64 * lo) / n as f64;
+            return Ok(Some(trial.into_found(x, jump.iterations)));
         }
-        // One decision still jumps across the window (a single step's choice
-        // can move the SOC by more than the window with a small battery): at
-        // that step, the controls whose battery power lies between the two
-        // sides' decisions, the least fuel among those that land in the window.
-        if let Some(&k) = differ.get(j_lo) {
-            let base = mixed(j_lo);
-            let t = &problem.table;
-            let (Some((_, p_lo)), Some((_, p_hi))) = (t.get(k, c_lo[k]), t.get(k, c_hi[k])) else {
-                unreachable!("planned controls are feasible")
-            };
-            let (p_min, p_max) = (p_lo.min(p_hi), p_lo.max(p_hi));
-            let mut best: Option<(f64, Vec<usize>)> = None;
-            for u in 0..t.n_controls {
-                let Some((fuel, p)) = t.get(k, u) else {
-                    continue;
-                };
-                if p < p_min || p > p_max || best.as_ref().is_some_and(|b| fuel >= b.0) {
-                    continue;
-                }
-                let mut controls = base.clone();
-                controls[k] = u;
-                iterations += 1;
-                let g = plant_soc_final(problem, &controls)? - target;
-                if g.abs() <= tol {
-                    best = Some((fuel, controls));
-                }
-            }
-            if let Some((_, controls)) = best {
-                let x = lo + (hi - lo) * j_lo as f64 / differ.len() as f64;
-                return Ok(Found {
-                    x,
-                    controls,
-                    iterations,
-                });
-            }
-        }
-    }
-    // A side whose plan left the SOC window carries the sentinel of `eval`.
-    let side = |g: f64| {
-        if g + target <= -1.0 {
-            "a plan that leaves the SOC window below".to_string()
-        } else if g + target >= 2.0 {
-            "a plan that leaves the SOC window above".to_string()
+        if trial.g(target) < 0.0 {
+            k_lo = k;
         } else {
-            format!("{g:+.5}")
+            k_hi = k;
         }
+    }
+    Ok(None)
+}
+
+/// Mixing the decisions of the two sides: the plans at x_lo and x_hi differ
+/// at a set of steps where the two minimisations (nearly) tie; taking x_hi's
+/// decision at the first j of them and x_lo's elsewhere moves the final SOC
+/// from one side to the other in steps of one decision's SOC change. Where
+/// one decision still jumps across the window, [`between_decisions`] at that
+/// step.
+fn mix_decisions<P>(
+    search: &mut Search<'_, P>,
+    jump: &mut Jump,
+) -> Result<Option<Found>, StrategyError>
+where
+    P: FnMut(f64, f64, usize) -> Result<Vec<usize>, StrategyError>,
+{
+    let (problem, target, tol) = (search.problem, search.target, search.tol);
+    let n = problem.table.n_steps;
+    let (Some(c_lo), Some(c_hi)) = (jump.at_lo.controls(), jump.at_hi.controls()) else {
+        return Ok(None);
     };
-    Err(StrategyError::Search(format!(
-        "no {what} in the bracket reaches the target SOC {target:.4} within {tol}: the final SOC jumps across it near \
-         {what} = {lo:.6} (from {} to {}), and neither time-sharing the two sides nor mixing their decisions closes the gap",
-        side(true_lo),
-        side(true_hi)
-    )))
+    if !(jump.at_lo.g(target) < 0.0 && jump.at_hi.g(target) > 0.0) {
+        return Ok(None);
+    }
+    let (lo, hi) = (jump.lo, jump.hi);
+    let differ: Vec<usize> = (0..n).filter(|&k| c_lo[k] != c_hi[k]).collect();
+    let mixed = |j: usize| {
+        let mut c = c_lo.to_vec();
+        for &k in &differ[..j] {
+            c[k] = c_hi[k];
+        }
+        c
+    };
+    let (mut j_lo, mut j_hi) = (0usize, differ.len());
+    while j_hi - j_lo > 1 {
+        let j = (j_lo + j_hi) / 2;
+        jump.iterations += 1;
+        let controls = mixed(j);
+        let g = plant_soc_final(problem, &controls)? - target;
+        search
+            .observer
+            .on_iteration(jump.iterations, hi, g + target);
+        if g.abs() <= tol {
+            let x = lo + (hi - lo) * j as f64 / differ.len() as f64;
+            return Ok(Some(Found {
+                x,
+                controls,
+                iterations: jump.iterations,
+            }));
+        }
+        if g < 0.0 {
+            j_lo = j;
+        } else {
+            j_hi = j;
+        }
+    }
+    let Some(&k) = differ.get(j_lo) else {
+        return Ok(None);
+    };
+    let base = mixed(j_lo);
+    let found = between_decisions(problem, k, base, (c_lo[k], c_hi[k]), &mut jump.iterations)?;
+    Ok(found.map(|controls| {
+        let x = lo + (hi - lo) * j_lo as f64 / differ.len() as f64;
+        Found {
+            x,
+            controls,
+            iterations: jump.iterations,
+        }
+    }))
+}
+
+/// One decision still jumps across the window (a single step's choice can
+/// move the SOC by more than the window with a small battery): at step `k`
+/// of plan `base`, the controls whose battery power lies between the two
+/// sides' decisions, the least fuel among those that land the plan in the
+/// target window.
+fn between_decisions(
+    problem: &Problem,
+    k: usize,
+    base: Vec<usize>,
+    (u_lo, u_hi): (usize, usize),
+    iterations: &mut usize,
+) -> Result<Option<Vec<usize>>, StrategyError> {
+    let (target, tol) = (problem.soc_target, problem.soc_tolerance);
+    let t = &problem.table;
+    let (Some((_, p_lo)), Some((_, p_hi))) = (t.get(k, u_lo), t.get(k, u_hi)) else {
+        unreachable!("planned controls are feasible")
+    };
+    let (p_min, p_max) = (p_lo.min(p_hi), p_lo.max(p_hi));
+    let mut best: Option<(f64, Vec<usize>)> = None;
+    for u in 0..t.n_controls {
+        let Some((fuel, p)) = t.get(k, u) else {
+            continue;
+        };
+        if p < p_min || p > p_max || best.as_ref().is_some_and(|b| fuel >= b.0) {
+            continue;
+        }
+        let mut controls = base.clone();
+        controls[k] = u;
+        *iterations += 1;
+        let g = plant_soc_final(problem, &controls)? - target;
+        if g.abs() <= tol {
+            best = Some((fuel, controls));
+        }
+    }
+    Ok(best.map(|b| b.1))
 }
 
 /// ECMS with the equivalence-factor search.
