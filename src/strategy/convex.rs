@@ -48,6 +48,7 @@ use serde::Serialize;
 
 use super::dp::{Dp, DpParams};
 use super::ool::{OolParams, OolRule};
+use super::plant::plan_on_plant;
 use super::{Observer, Plan, Problem, Strategy, StrategyError};
 use crate::fit::{ConvexQuadratic, convex_quadratic, engine_fuel_fit};
 use crate::param::{ParamError, pair};
@@ -569,9 +570,6 @@ fn track(problem: &Problem, models: &[StepModel], solved: &Solved, plan: &[usize
         .collect()
 }
 
-/// Plant corrections of the final energy, as DP's.
-const PLANT_CORRECTIONS: usize = 3;
-
 impl Convex {
     /// The battery at the target SOC.
     fn battery(problem: &Problem) -> Result<BatteryModel, StrategyError> {
@@ -676,10 +674,9 @@ impl Convex {
             .transpose()
             .map_err(|e| StrategyError::Search(format!("engine map fit: {e}")))?;
         let dt = &problem.table.dt_s;
-        let (target, tol) = (problem.soc_target, problem.soc_tolerance);
-        let mut aim = target;
-        let mut solves = 0;
-        loop {
+        let target = problem.soc_target;
+        let corrected = plan_on_plant(problem, |shift| {
+            let aim = (target + shift).clamp(battery.soc_min, battery.soc_max);
             let solved = solve_program(
                 &models,
                 dt,
@@ -687,39 +684,35 @@ impl Convex {
                 (problem.soc_initial, aim),
                 self.params.max_iterations,
             )?;
-            solves += 1;
             let controls = track(problem, &models, &solved, mode_controls);
-            let plant_final = super::ecms::plant_soc_final(problem, &controls)?;
-            if (plant_final - target).abs() <= tol || solves > PLANT_CORRECTIONS {
-                let facts = ConvexFacts {
-                    modes: self.params.modes,
-                    solver_status: format!("{:?}", solved.status),
-                    solver_iterations: solved.iterations,
-                    solve_time_s: solved.solve_time_s,
-                    solves,
-                    objective_fuel_g: solved.objective_fuel_g,
-                    fitted_steps: fitted.len(),
-                    fit_r2_min,
-                    fit_max_error_g_per_s: fit_max_error,
-                    engine_fit_r2_min: engine_fit.as_ref().map(|f| f.r2_min),
-                    engine_fit_max_error_g_per_s: engine_fit.as_ref().map(|f| f.max_error_g_per_s),
-                    cone_slack_max_w: solved.slack_max_w,
-                    cone_slack_step: solved.slack_step,
-                    relaxation_tight: solved.slack_max_w <= TIGHT_W,
-                    mode_plan_strategy: source.into(),
-                };
-                return Ok(Plan {
-                    controls,
-                    equivalence_factor: None,
-                    costate0: None,
-                    iterations: Some(solves),
-                    evaluations: (models.iter().map(|m| m.candidates.len()).sum::<usize>()) as u64,
-                    convex: Some(facts),
-                });
-            }
-            aim += target - plant_final;
-            aim = aim.clamp(battery.soc_min, battery.soc_max);
-        }
+            Ok((controls, aim, solved))
+        })?;
+        let (solved, solves) = (corrected.extra, corrected.solves);
+        let facts = ConvexFacts {
+            modes: self.params.modes,
+            solver_status: format!("{:?}", solved.status),
+            solver_iterations: solved.iterations,
+            solve_time_s: solved.solve_time_s,
+            solves,
+            objective_fuel_g: solved.objective_fuel_g,
+            fitted_steps: fitted.len(),
+            fit_r2_min,
+            fit_max_error_g_per_s: fit_max_error,
+            engine_fit_r2_min: engine_fit.as_ref().map(|f| f.r2_min),
+            engine_fit_max_error_g_per_s: engine_fit.as_ref().map(|f| f.max_error_g_per_s),
+            cone_slack_max_w: solved.slack_max_w,
+            cone_slack_step: solved.slack_step,
+            relaxation_tight: solved.slack_max_w <= TIGHT_W,
+            mode_plan_strategy: source.into(),
+        };
+        Ok(Plan {
+            controls: corrected.controls,
+            equivalence_factor: None,
+            costate0: None,
+            iterations: Some(solves),
+            evaluations: (models.iter().map(|m| m.candidates.len()).sum::<usize>()) as u64,
+            convex: Some(facts),
+        })
     }
 }
 

@@ -40,9 +40,9 @@
 
 use serde::Serialize;
 
+use super::plant::plant_soc_final;
 use super::{Observer, Plan, Problem, Strategy, StrategyError};
 use crate::param::{ParamError, pair};
-use crate::sim;
 
 /// Parameters of ECMS.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
@@ -177,18 +177,6 @@ pub fn plan_schedule(
         soc = next;
     }
     Ok(controls)
-}
-
-/// Final SOC of the plant replay of a plan.
-pub(crate) fn plant_soc_final(problem: &Problem, controls: &[usize]) -> Result<f64, StrategyError> {
-    Ok(sim::replay(
-        &problem.vehicle,
-        problem.powertrain.as_ref(),
-        &problem.demands,
-        controls,
-        problem.soc_initial,
-    )?
-    .soc_final)
 }
 
 /// The outcome of a root search on a parameter x.

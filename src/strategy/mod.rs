@@ -12,6 +12,7 @@ pub mod dp;
 pub mod ecms;
 pub mod npz;
 pub mod ool;
+pub mod plant;
 pub mod pmp;
 pub mod preset;
 

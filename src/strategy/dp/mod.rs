@@ -70,4 +70,4 @@ mod tests;
 pub use input::{DpInput, TerminalCost};
 pub use solution::{CostToGo, DpError, DpSolution};
 pub use solve::{MAX_SOC_POINTS, describe_solve, memory_estimate_bytes, solve, solve_within};
-pub use strategy::{Dp, DpParams, PLANT_CORRECTIONS, TerminalSetting, marginal_soc_value};
+pub use strategy::{Dp, DpParams, TerminalSetting, marginal_soc_value};

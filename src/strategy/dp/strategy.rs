@@ -5,6 +5,7 @@ use super::input::{DpInput, TerminalCost};
 use super::solve::{solve, solve_within};
 use crate::memory::MemoryLimit;
 use crate::param::ParamError;
+use crate::strategy::plant::plan_on_plant;
 use crate::strategy::{Observer, Plan, Problem, Strategy, StrategyError};
 use serde::Serialize;
 
@@ -144,7 +145,7 @@ impl Strategy for Dp {
     /// problem, then checks the plan on the plant: the plant (RC branches,
     /// its own losses) ends a little off the embedded final SOC, so when it
     /// misses the target window the embedded window is shifted by the
-    /// measured offset and the DP solved again (at most [`PLANT_CORRECTIONS`]
+    /// measured offset and the DP solved again (at most [`PLANT_CORRECTIONS`](crate::strategy::plant::PLANT_CORRECTIONS)
     /// times; the solves are counted in `iterations`). `costate0` reports
     /// ∂J₀/∂x, the DP's counterpart of PMP's λ(0).
     fn plan(&self, problem: &Problem, observer: &mut dyn Observer) -> Result<Plan, StrategyError> {
@@ -166,35 +167,24 @@ impl Strategy for Dp {
             },
             None => TerminalCost::NONE,
         };
-        input.terminal = terminal(target);
         let mut evaluations = 0;
-        let mut solves = 0;
-        loop {
-            let sol = solve_within(&input, self.params.soc_points, limit, observer)?;
-            solves += 1;
-            evaluations += sol.transitions;
-            let embedded_final = *sol.soc.last().expect("at least one step");
-            let plant_final = crate::strategy::ecms::plant_soc_final(problem, &sol.controls)?;
-            let miss = plant_final - target;
-            if miss.abs() <= tol || solves > PLANT_CORRECTIONS {
-                let gradient = sol.initial_gradient(&input);
-                return Ok(Plan {
-                    controls: sol.controls,
-                    equivalence_factor: None,
-                    costate0: gradient,
-                    iterations: Some(solves),
-                    evaluations,
-                    convex: None,
-                });
-            }
-            // Plant ≈ embedded + offset: aim the embedded final SOC at target − offset.
-            let shift = embedded_final - plant_final;
+        let corrected = plan_on_plant(problem, |shift| {
             input.soc_final_min = (target - tol + shift).max(lo_limit);
             input.soc_final_max = (target + tol + shift).min(hi_limit);
             input.terminal = terminal(target + shift);
-        }
+            let sol = solve_within(&input, self.params.soc_points, limit, observer)?;
+            evaluations += sol.transitions;
+            let embedded_final = *sol.soc.last().expect("at least one step");
+            let gradient = sol.initial_gradient(&input);
+            Ok((sol.controls, embedded_final, gradient))
+        })?;
+        Ok(Plan {
+            controls: corrected.controls,
+            equivalence_factor: None,
+            costate0: corrected.extra,
+            iterations: Some(corrected.solves),
+            evaluations,
+            convex: None,
+        })
     }
 }
-
-/// Extra DP solves allowed to bring the plant's final SOC into the window.
-pub const PLANT_CORRECTIONS: usize = 3;
