@@ -89,19 +89,22 @@ pub(super) fn solve_with(
     // J_k(x) with the engine off (or the only state), and with it on.
     let mut stages: Vec<Stage> = Vec::with_capacity(n);
     let mut stages_on: Vec<Stage> = Vec::with_capacity(if two { n } else { 0 });
-    let mut transitions = 0u64;
     // Stages of one chunk are too short to share.
     let chunk = kernel_chunk(m, rayon::current_num_threads());
-    let mut controls: Vec<(f64, f64)> = Vec::with_capacity(input.n_controls);
     Crew::with(m > chunk, |crew| {
+        let mut stepper = Stepper {
+            input,
+            m,
+            two,
+            plain,
+            chunk,
+            crew,
+            controls: Vec::with_capacity(input.n_controls),
+        };
         for k in (0..n).rev() {
             let next_off = stages.last();
             let next_on = if two { stages_on.last() } else { next_off };
             let next_pair = next_off.zip(next_on);
-            let next = |running: bool| Next {
-                stages: next_pair,
-                running,
-            };
             let reach = match next_off {
                 None => (
                     input.soc_final_min.max(input.soc_min),
@@ -118,108 +121,191 @@ pub(super) fn solve_with(
                 }
                 &refined.as_ref().expect("just set").1
             };
-            let plain_values = |running: bool| {
-                let mut values = vec![f64::INFINITY; m];
-                crew.for_chunks_mut(&mut values, chunk, |start, out| {
-                    for (j, v) in out.iter_mut().enumerate() {
-                        let i = start + j;
-                        let battery = [cols.v[i], cols.r_dis[i], cols.r_chg[i]];
-                        *v = best_move_with(input, k, cols.x[i], &battery, next(running))
-                            .map_or(f64::INFINITY, |b| b.0);
-                    }
-                });
-                values
-            };
-            // J over the controls with engine state `runs` (all: `None`) into
-            // `values`; `controls` is the solve's buffer for them.
-            let kernel_values = |runs: Option<bool>,
-                                 stage: &Stage,
-                                 controls: &mut Vec<(f64, f64)>,
-                                 values: &mut [f64]| {
-                controls.clear();
-                controls.extend(
-                    (0..input.n_controls)
-                        .filter(|&u| runs.is_none_or(|r| input.engine_runs(k, u) == r))
-                        .filter_map(|u| input.entry(k, u))
-                        .map(|(f, p)| (f * input.dt_s[k], p)),
-                );
-                values.fill(f64::INFINITY);
-                let controls = &controls[..];
-                crew.for_chunks_mut(values, chunk, |start, out| {
-                    let job = KernelJob {
-                        input,
-                        k,
-                        controls,
-                        cols,
-                        start,
-                        next: stage,
-                    };
-                    stage_kernel(&job, out)
-                });
-            };
-            // The last step checks the final window itself.
-            let (values_off, values_on) = match next_pair.filter(|_| !plain) {
-                None if two => (plain_values(false), plain_values(true)),
-                None => (plain_values(false), Vec::new()),
-                Some((off, _)) if !two => {
-                    // The stage's own storage: the only allocation of a step.
-                    let mut values = vec![0.0; m];
-                    kernel_values(None, off, &mut controls, &mut values);
-                    (values, Vec::new())
-                }
-                Some((off, on)) => {
-                    // A: engine-off controls into the off stage; B: engine-on
-                    // controls into the on stage. From an off engine B pays the
-                    // start: J_off = min(A, B + start), J_on = min(A, B).
-                    let (mut j_off, mut j_on) = (vec![0.0; m], vec![0.0; m]);
-                    kernel_values(Some(false), off, &mut controls, &mut j_off);
-                    kernel_values(Some(true), on, &mut controls, &mut j_on);
-                    let start = input.engine_start_g;
-                    for (a, b) in j_off.iter_mut().zip(j_on.iter_mut()) {
-                        (*a, *b) = (a.min(*b + start), a.min(*b));
-                    }
-                    (j_off, j_on)
-                }
-            };
-            transitions += (m * input.n_controls) as u64;
-            let (lo, hi) = interval(input, k, &cols.x, &values_off, next(true));
-            let cost = |x: f64, running: bool| {
-                best_move(input, k, x, next(running)).map_or(f64::INFINITY, |b| b.0)
-            };
-            // An end on a grid point (the whole window, mostly) has its value
-            // already: the kernel equals the plain recursion there, bit for bit.
-            let ends = |running: bool| {
-                let values = if running && two {
-                    &values_on
-                } else {
-                    &values_off
-                };
-                let at = |x: f64| {
-                    if x == cols.x[0] {
-                        values[0]
-                    } else if x == cols.x[m - 1] {
-                        values[m - 1]
-                    } else {
-                        cost(x, running)
-                    }
-                };
-                if lo <= hi {
-                    (at(lo), at(hi))
-                } else {
-                    (f64::INFINITY, f64::INFINITY)
-                }
-            };
-            let (ends_off, ends_on) = (ends(false), two.then(|| ends(true)));
-            let stage_off = Stage::new(&cols.x, values_off, lo, hi, ends_off.0, ends_off.1);
-            let stage_on = ends_on.map(|(a, b)| Stage::new(&cols.x, values_on, lo, hi, a, b));
-            stages.push(stage_off);
-            stages_on.extend(stage_on);
+            let (off, on) = stepper.stage(k, cols, next_pair);
+            stages.push(off);
+            stages_on.extend(on);
             observer.on_progress((n - k) as f64 / n as f64 * 0.95);
         }
     });
     stages.reverse();
     stages_on.reverse();
-    let initial = if two && input.engine_on_initial {
+    let transitions = (n * m * input.n_controls) as u64;
+    let solution = forward(input, stages, stages_on, m, transitions)?;
+    observer.on_progress(1.0);
+    Ok(solution)
+}
+
+/// What every stage of a backward pass shares: the problem, the grid size,
+/// the engine state, the recursion (plain or the kernel), the crew and its
+/// chunk length, and the buffer of one step's controls.
+struct Stepper<'a> {
+    input: &'a DpInput,
+    m: usize,
+    two: bool,
+    plain: bool,
+    chunk: usize,
+    crew: &'a Crew,
+    controls: Vec<(f64, f64)>,
+}
+
+impl Stepper<'_> {
+    /// J_k on the grid `cols` against step k+1's `next` (the final window
+    /// after the last step), with the exact interval and the costs at its ends:
+    /// the stage with the engine off (or the only one) and, with the engine
+    /// state, the stage with it running.
+    fn stage(
+        &mut self,
+        k: usize,
+        cols: &GridColumns,
+        next: Option<(&Stage, &Stage)>,
+    ) -> (Stage, Option<Stage>) {
+        let (input, m, two) = (self.input, self.m, self.two);
+        let (values_off, values_on) = self.values(k, cols, next);
+        let to = |running: bool| Next {
+            stages: next,
+            running,
+        };
+        let (lo, hi) = interval(input, k, &cols.x, &values_off, to(true));
+        // An end on a grid point (the whole window, mostly) has its value
+        // already: the kernel equals the plain recursion there, bit for bit.
+        let ends = |running: bool| {
+            let values = if running && two {
+                &values_on
+            } else {
+                &values_off
+            };
+            let at = |x: f64| {
+                if x == cols.x[0] {
+                    values[0]
+                } else if x == cols.x[m - 1] {
+                    values[m - 1]
+                } else {
+                    best_move(input, k, x, to(running)).map_or(f64::INFINITY, |b| b.0)
+                }
+            };
+            if lo <= hi {
+                (at(lo), at(hi))
+            } else {
+                (f64::INFINITY, f64::INFINITY)
+            }
+        };
+        let (ends_off, ends_on) = (ends(false), two.then(|| ends(true)));
+        let stage_on = ends_on.map(|(a, b)| Stage::new(&cols.x, values_on, lo, hi, a, b));
+        let stage_off = Stage::new(&cols.x, values_off, lo, hi, ends_off.0, ends_off.1);
+        (stage_off, stage_on)
+    }
+
+    /// J_k at the grid points, engine off and (with the engine state) on.
+    /// The last step checks the final window itself, through the plain
+    /// recursion.
+    fn values(
+        &mut self,
+        k: usize,
+        cols: &GridColumns,
+        next: Option<(&Stage, &Stage)>,
+    ) -> (Vec<f64>, Vec<f64>) {
+        let (m, two) = (self.m, self.two);
+        match next.filter(|_| !self.plain) {
+            None => {
+                let on = if two {
+                    self.plain_values(k, cols, next, true)
+                } else {
+                    Vec::new()
+                };
+                (self.plain_values(k, cols, next, false), on)
+            }
+            Some((off, _)) if !two => {
+                // The stage's own storage: the only allocation of a step.
+                let mut values = vec![0.0; m];
+                self.kernel_values(k, cols, None, off, &mut values);
+                (values, Vec::new())
+            }
+            Some((off, on)) => {
+                // A: engine-off controls into the off stage; B: engine-on
+                // controls into the on stage. From an off engine B pays the
+                // start: J_off = min(A, B + start), J_on = min(A, B).
+                let (mut j_off, mut j_on) = (vec![0.0; m], vec![0.0; m]);
+                self.kernel_values(k, cols, Some(false), off, &mut j_off);
+                self.kernel_values(k, cols, Some(true), on, &mut j_on);
+                let start = self.input.engine_start_g;
+                for (a, b) in j_off.iter_mut().zip(j_on.iter_mut()) {
+                    (*a, *b) = (a.min(*b + start), a.min(*b));
+                }
+                (j_off, j_on)
+            }
+        }
+    }
+
+    /// J_k at every grid point through [`best_move_with`].
+    fn plain_values(
+        &self,
+        k: usize,
+        cols: &GridColumns,
+        next: Option<(&Stage, &Stage)>,
+        running: bool,
+    ) -> Vec<f64> {
+        let input = self.input;
+        let mut values = vec![f64::INFINITY; self.m];
+        self.crew
+            .for_chunks_mut(&mut values, self.chunk, |start, out| {
+                for (j, v) in out.iter_mut().enumerate() {
+                    let i = start + j;
+                    let battery = [cols.v[i], cols.r_dis[i], cols.r_chg[i]];
+                    let to = Next {
+                        stages: next,
+                        running,
+                    };
+                    *v = best_move_with(input, k, cols.x[i], &battery, to)
+                        .map_or(f64::INFINITY, |b| b.0);
+                }
+            });
+        values
+    }
+
+    /// J over the controls with engine state `runs` (all: `None`) against
+    /// `stage` into `values`, by the stage kernel.
+    fn kernel_values(
+        &mut self,
+        k: usize,
+        cols: &GridColumns,
+        runs: Option<bool>,
+        stage: &Stage,
+        values: &mut [f64],
+    ) {
+        let input = self.input;
+        self.controls.clear();
+        self.controls.extend(
+            (0..input.n_controls)
+                .filter(|&u| runs.is_none_or(|r| input.engine_runs(k, u) == r))
+                .filter_map(|u| input.entry(k, u))
+                .map(|(f, p)| (f * input.dt_s[k], p)),
+        );
+        values.fill(f64::INFINITY);
+        let controls = &self.controls[..];
+        self.crew.for_chunks_mut(values, self.chunk, |start, out| {
+            let job = KernelJob {
+                input,
+                k,
+                controls,
+                cols,
+                start,
+                next: stage,
+            };
+            stage_kernel(&job, out)
+        });
+    }
+}
+
+/// The solution from the cost-to-go of every step: J_0 at the initial SOC,
+/// the forward pass, its fuel and engine starts.
+fn forward(
+    input: &DpInput,
+    stages: Vec<Stage>,
+    stages_on: Vec<Stage>,
+    m: usize,
+    transitions: u64,
+) -> Result<DpSolution, DpError> {
+    let initial = if !stages_on.is_empty() && input.engine_on_initial {
         &stages_on[0]
     } else {
         &stages[0]
@@ -238,7 +324,6 @@ pub(super) fn solve_with(
         engine_starts += usize::from(runs && !running);
         running = runs;
     }
-    observer.on_progress(1.0);
     Ok(DpSolution {
         controls,
         fuel_g: fuel,
