@@ -178,6 +178,15 @@ impl DpInput {
     /// Checks shapes and ranges; an error names the array (as the `.npz`
     /// names it) and the index.
     pub fn validate(&self) -> Result<(), ParamError> {
+        self.check_shapes()?;
+        self.check_battery_tables()?;
+        self.check_stage_table()?;
+        self.check_battery_and_windows()?;
+        self.check_engine_and_terminal()
+    }
+
+    /// Steps, controls and the stage table's size.
+    fn check_shapes(&self) -> Result<(), ParamError> {
         let n = self.n_steps();
         if n == 0 {
             return Err(ParamError::new(
@@ -202,6 +211,11 @@ impl DpInput {
                 return Err(ParamError::new(name, expected, len));
             }
         }
+        Ok(())
+    }
+
+    /// The SOC axis and V_oc, R on it.
+    fn check_battery_tables(&self) -> Result<(), ParamError> {
         let m = self.soc_axis.len();
         if m < 2 {
             return Err(ParamError::new(
@@ -244,6 +258,11 @@ impl DpInput {
                 ));
             }
         }
+        Ok(())
+    }
+
+    /// Step lengths, fuel rates and battery powers.
+    fn check_stage_table(&self) -> Result<(), ParamError> {
         if let Some(k) = self.dt_s.iter().position(|d| !(d.is_finite() && *d > 0.0)) {
             return Err(ParamError::new(
                 format!("dt_s[{k}]"),
@@ -277,6 +296,11 @@ impl DpInput {
                 self.battery_power_w[i],
             ));
         }
+        Ok(())
+    }
+
+    /// Current limits, SOC windows, capacity, η, the voltage window.
+    fn check_battery_and_windows(&self) -> Result<(), ParamError> {
         for (name, limit) in [
             ("current_max_discharge_a", self.current_max_discharge_a),
             ("current_max_charge_a", self.current_max_charge_a),
@@ -339,6 +363,12 @@ impl DpInput {
                 self.voltage_min_v,
             ));
         }
+        Ok(())
+    }
+
+    /// The engine flags, the start penalty and the terminal cost.
+    fn check_engine_and_terminal(&self) -> Result<(), ParamError> {
+        let n = self.n_steps();
         if !self.engine_on.is_empty() && self.engine_on.len() != n * self.n_controls {
             let expected = format!("must have {n} × {} entries", self.n_controls);
             return Err(ParamError::new("engine_on", expected, self.engine_on.len()));
