@@ -31,9 +31,9 @@
 
 use serde::Serialize;
 
-use crate::components::battery::BatteryLimit;
+use crate::components::battery::{BatteryLimit, RcState};
 use crate::powertrain::{Evaluation, Infeasible, Losses, Powertrain, StepDemand};
-use crate::vehicle::Vehicle;
+use crate::vehicle::{BatterySystem, Vehicle};
 
 /// Litres per 100 km to mpg (US): 235.214583…
 pub const L100KM_TO_MPG: f64 = 100.0 * 3.785_411_784 / 1.609_344;
@@ -203,21 +203,13 @@ pub fn replay(
             return Err(ReplayError::InitialSoc(soc_initial));
         }
     }
-    let lhv = powertrain.engine().map_or(42_700.0, |e| e.fuel.lhv_j_per_g);
     let n = powertrain.n_controls();
     let mut state = battery.map(|b| b.pack.rested(soc_initial));
     let stored_initial = battery
         .zip(state.as_ref())
         .map_or(0.0, |(b, s)| b.pack.rc_energy_j(s));
     let mut steps = Vec::with_capacity(demands.len());
-    let mut energy = EnergyBalance::default();
-    let (mut chem_j, mut engine_work_j) = (0.0, 0.0);
-    let (mut chg_chem, mut chg_term, mut dis_chem, mut dis_term) = (0.0, 0.0, 0.0, 0.0);
-    let (mut net_charge, mut engine_on_s, mut starts) = (0.0, 0.0, 0usize);
-    let (mut soc_lo, mut soc_hi) = (soc_initial, soc_initial);
-    let mut window_violations = 0;
-    let mut violations = Vec::new();
-    let mut was_on = false;
+    let mut tally = Tally::new(soc_initial);
     for (d, &u) in demands.iter().zip(controls) {
         if u >= n {
             return Err(ReplayError::NoSuchControl {
@@ -233,53 +225,147 @@ pub fn replay(
                 time_s: d.time_s,
                 reason,
             })?;
-        let dt = d.dt_s;
         let soc = state.as_ref().map_or(soc_initial, |s| s.soc);
-        let (mut current, mut voltage, mut heat) = (0.0, 0.0, 0.0);
-        if let (Some(b), Some(s)) = (battery, state.as_mut()) {
-            let (next, step, violation) = b
-                .pack
-                .step_rc_reporting(s, eval.battery_power_w, dt)
+        let cell = match (battery, state.as_mut()) {
+            (Some(b), Some(s)) => tally.battery_step(b, s, d, eval.battery_power_w)?,
+            _ => BatteryRecord::default(),
+        };
+        tally.add(d, &eval, &cell);
+        steps.push(StepRecord {
+            evaluation: eval,
+            control: u,
+            soc,
+            battery_current_a: cell.current_a,
+            battery_voltage_v: cell.voltage_v,
+            battery_loss_j: cell.heat_j,
+        });
+    }
+    let soc_final = state.as_ref().map_or(soc_initial, |s| s.soc);
+    let stored_final = battery
+        .zip(state.as_ref())
+        .map_or(0.0, |(b, s)| b.pack.rc_energy_j(s));
+    let totals = tally.totals(
+        powertrain,
+        demands,
+        (soc_initial, soc_final),
+        stored_final - stored_initial,
+    );
+    Ok(Replay {
+        steps,
+        soc_final,
+        totals,
+    })
+}
+
+/// The battery's side of one replayed step.
+#[derive(Default)]
+struct BatteryRecord {
+    current_a: f64,
+    voltage_v: f64,
+    /// R_0 and RC heat plus the charge the coulombic efficiencies lose \[J\].
+    heat_j: f64,
+}
+
+/// The running sums of a replay.
+struct Tally {
+    energy: EnergyBalance,
+    /// Energy out of chemical storage \[J\].
+    chem_j: f64,
+    /// Positive engine work \[J\].
+    engine_work_j: f64,
+    /// Chemical and terminal energy while charging and discharging \[J\].
+    chg_chem: f64,
+    chg_term: f64,
+    dis_chem: f64,
+    dis_term: f64,
+    net_charge: f64,
+    engine_on_s: f64,
+    starts: usize,
+    was_on: bool,
+    soc_range: (f64, f64),
+    window_violations: usize,
+    violations: Vec<LimitViolation>,
+}
+
+impl Tally {
+    fn new(soc_initial: f64) -> Self {
+        Self {
+            energy: EnergyBalance::default(),
+            chem_j: 0.0,
+            engine_work_j: 0.0,
+            chg_chem: 0.0,
+            chg_term: 0.0,
+            dis_chem: 0.0,
+            dis_term: 0.0,
+            net_charge: 0.0,
+            engine_on_s: 0.0,
+            starts: 0,
+            was_on: false,
+            soc_range: (soc_initial, soc_initial),
+            window_violations: 0,
+            violations: Vec::new(),
+        }
+    }
+
+    /// The n-RC plant step of the battery in state `s` at terminal power
+    /// `power_w` over step `d`, with its limit violations, energies and window.
+    fn battery_step(
+        &mut self,
+        b: &BatterySystem,
+        s: &mut RcState,
+        d: &StepDemand,
+        power_w: f64,
+    ) -> Result<BatteryRecord, ReplayError> {
+        let dt = d.dt_s;
+        let (next, step, violation) =
+            b.pack
+                .step_rc_reporting(s, power_w, dt)
                 .map_err(|limit| ReplayError::Infeasible {
                     step: d.step,
                     time_s: d.time_s,
                     reason: Infeasible::Battery(limit),
                 })?;
-            if let Some(limit) = violation {
-                violations.push(LimitViolation {
-                    step: d.step,
-                    time_s: d.time_s,
-                    limit,
-                });
-            }
-            // Energy leaving (entering) storage follows the SOC: with the coulombic
-            // efficiencies of (2.33), the charge not stored is lost as heat.
-            let i_stored = if step.current_a > 0.0 {
-                step.current_a / b.pack.coulombic_efficiency_discharge
-            } else {
-                step.current_a * b.pack.coulombic_efficiency_charge
-            };
-            let p_chem = step.open_circuit_v * i_stored;
-            let coulombic_j = (step.open_circuit_v * (i_stored - step.current_a)).abs() * dt;
-            chem_j += p_chem * dt;
-            if eval.battery_power_w < 0.0 {
-                chg_chem += -p_chem * dt;
-                chg_term += -eval.battery_power_w * dt;
-            } else if eval.battery_power_w > 0.0 {
-                dis_chem += p_chem * dt;
-                dis_term += eval.battery_power_w * dt;
-            }
-            current = step.current_a;
-            voltage = step.voltage_v;
-            heat = step.loss_j + coulombic_j;
-            *s = next;
-            soc_lo = soc_lo.min(s.soc);
-            soc_hi = soc_hi.max(s.soc);
-            if !b.soc_window_holds(s.soc) {
-                window_violations += 1;
-            }
+        if let Some(limit) = violation {
+            self.violations.push(LimitViolation {
+                step: d.step,
+                time_s: d.time_s,
+                limit,
+            });
         }
-        net_charge += -current * dt;
+        // Energy leaving (entering) storage follows the SOC: with the coulombic
+        // efficiencies of (2.33), the charge not stored is lost as heat.
+        let i_stored = if step.current_a > 0.0 {
+            step.current_a / b.pack.coulombic_efficiency_discharge
+        } else {
+            step.current_a * b.pack.coulombic_efficiency_charge
+        };
+        let p_chem = step.open_circuit_v * i_stored;
+        let coulombic_j = (step.open_circuit_v * (i_stored - step.current_a)).abs() * dt;
+        self.chem_j += p_chem * dt;
+        if power_w < 0.0 {
+            self.chg_chem += -p_chem * dt;
+            self.chg_term += -power_w * dt;
+        } else if power_w > 0.0 {
+            self.dis_chem += p_chem * dt;
+            self.dis_term += power_w * dt;
+        }
+        *s = next;
+        self.soc_range = (self.soc_range.0.min(s.soc), self.soc_range.1.max(s.soc));
+        if !b.soc_window_holds(s.soc) {
+            self.window_violations += 1;
+        }
+        Ok(BatteryRecord {
+            current_a: step.current_a,
+            voltage_v: step.voltage_v,
+            heat_j: step.loss_j + coulombic_j,
+        })
+    }
+
+    /// The step's energies into the balance, its engine time and start.
+    fn add(&mut self, d: &StepDemand, eval: &Evaluation, cell: &BatteryRecord) {
+        let dt = d.dt_s;
+        let energy = &mut self.energy;
+        self.net_charge += -cell.current_a * dt;
         energy.fuel_j += eval.fuel_power_w * dt;
         energy.wheel_j += eval.wheel_power_w * dt;
         energy.neutral_drag_j += d.neutral_drag_w * dt;
@@ -289,97 +375,94 @@ pub fn replay(
         };
         energy.motor_loss_j += machine_loss(eval.motor);
         energy.generator_loss_j += machine_loss(eval.generator);
-        energy.battery_loss_j += heat;
+        energy.battery_loss_j += cell.heat_j;
         if let Some(e) = eval.engine {
-            engine_work_j += (e.torque_nm * e.speed_radps).max(0.0) * dt;
-            engine_on_s += dt;
-            if !was_on {
-                starts += 1;
+            self.engine_work_j += (e.torque_nm * e.speed_radps).max(0.0) * dt;
+            self.engine_on_s += dt;
+            if !self.was_on {
+                self.starts += 1;
             }
         }
-        was_on = eval.engine.is_some();
-        steps.push(StepRecord {
-            evaluation: eval,
-            control: u,
-            soc,
-            battery_current_a: current,
-            battery_voltage_v: voltage,
-            battery_loss_j: heat,
-        });
+        self.was_on = eval.engine.is_some();
     }
-    let soc_final = state.as_ref().map_or(soc_initial, |s| s.soc);
-    let stored_final = battery
-        .zip(state.as_ref())
-        .map_or(0.0, |(b, s)| b.pack.rc_energy_j(s));
-    energy.battery_delta_j = -chem_j + (stored_final - stored_initial);
-    energy.residual_j = energy.fuel_j
-        - energy.wheel_j
-        - energy.losses_j.total_w()
-        - energy.battery_loss_j
-        - energy.battery_delta_j;
 
-    let distance_m: f64 = demands.iter().map(|d| d.speed_mps * d.dt_s).sum();
-    let density = powertrain
-        .engine()
-        .map_or(745.0, |e| e.fuel.density_g_per_l);
-    let fuel_g = energy.fuel_j / lhv;
-    let per_100km = |g: f64| {
-        if distance_m > 0.0 {
-            g / density / (distance_m / 1000.0) * 100.0
+    /// The run's totals: the closed energy balance (`rc_stored_j` the change
+    /// of the RC branches' energy), fuel per distance and the SOC correction
+    /// at the run's own mean engine and battery efficiencies.
+    fn totals(
+        self,
+        powertrain: &dyn Powertrain,
+        demands: &[StepDemand],
+        (soc_initial, soc_final): (f64, f64),
+        rc_stored_j: f64,
+    ) -> RunTotals {
+        let mut energy = self.energy;
+        energy.battery_delta_j = -self.chem_j + rc_stored_j;
+        energy.residual_j = energy.fuel_j
+            - energy.wheel_j
+            - energy.losses_j.total_w()
+            - energy.battery_loss_j
+            - energy.battery_delta_j;
+        let lhv = powertrain.engine().map_or(42_700.0, |e| e.fuel.lhv_j_per_g);
+        let distance_m: f64 = demands.iter().map(|d| d.speed_mps * d.dt_s).sum();
+        let density = powertrain
+            .engine()
+            .map_or(745.0, |e| e.fuel.density_g_per_l);
+        let fuel_g = energy.fuel_j / lhv;
+        let per_100km = |g: f64| {
+            if distance_m > 0.0 {
+                g / density / (distance_m / 1000.0) * 100.0
+            } else {
+                0.0
+            }
+        };
+        let eta_e = if energy.fuel_j > 0.0 {
+            self.engine_work_j / energy.fuel_j
         } else {
             0.0
+        };
+        let eta_chg = if self.chg_term > 0.0 {
+            self.chg_chem / self.chg_term
+        } else {
+            1.0
+        };
+        let eta_dis = if self.dis_chem > 0.0 {
+            self.dis_term / self.dis_chem
+        } else {
+            1.0
+        };
+        let de = energy.battery_delta_j;
+        let corrected_fuel_g = if eta_e > 0.0 {
+            fuel_g + (-de).max(0.0) / (lhv * eta_e * eta_chg)
+                - de.max(0.0) * eta_dis / (lhv * eta_e)
+        } else {
+            fuel_g
+        };
+        let l100 = per_100km(fuel_g);
+        RunTotals {
+            fuel_g,
+            fuel_l_per_100km: l100,
+            fuel_mpg: (l100 > 0.0).then(|| L100KM_TO_MPG / l100),
+            distance_m,
+            soc_initial,
+            soc_final,
+            delta_soc: soc_final - soc_initial,
+            corrected_fuel_g,
+            corrected_fuel_l_per_100km: per_100km(corrected_fuel_g),
+            nec_j: energy.battery_delta_j,
+            net_charge_c: self.net_charge,
+            nec_ratio: if energy.fuel_j > 0.0 {
+                energy.battery_delta_j.abs() / energy.fuel_j
+            } else {
+                0.0
+            },
+            mean_engine_efficiency: eta_e,
+            energy,
+            engine_on_s: self.engine_on_s,
+            engine_starts: self.starts,
+            soc_range: self.soc_range,
+            soc_window_violations: self.window_violations,
+            limit_violations: self.violations,
         }
-    };
-    let eta_e = if energy.fuel_j > 0.0 {
-        engine_work_j / energy.fuel_j
-    } else {
-        0.0
-    };
-    let eta_chg = if chg_term > 0.0 {
-        chg_chem / chg_term
-    } else {
-        1.0
-    };
-    let eta_dis = if dis_chem > 0.0 {
-        dis_term / dis_chem
-    } else {
-        1.0
-    };
-    let de = energy.battery_delta_j;
-    let corrected_fuel_g = if eta_e > 0.0 {
-        fuel_g + (-de).max(0.0) / (lhv * eta_e * eta_chg) - de.max(0.0) * eta_dis / (lhv * eta_e)
-    } else {
-        fuel_g
-    };
-    let l100 = per_100km(fuel_g);
-    let totals = RunTotals {
-        fuel_g,
-        fuel_l_per_100km: l100,
-        fuel_mpg: (l100 > 0.0).then(|| L100KM_TO_MPG / l100),
-        distance_m,
-        soc_initial,
-        soc_final,
-        delta_soc: soc_final - soc_initial,
-        corrected_fuel_g,
-        corrected_fuel_l_per_100km: per_100km(corrected_fuel_g),
-        nec_j: energy.battery_delta_j,
-        net_charge_c: net_charge,
-        nec_ratio: if energy.fuel_j > 0.0 {
-            energy.battery_delta_j.abs() / energy.fuel_j
-        } else {
-            0.0
-        },
-        mean_engine_efficiency: eta_e,
-        energy,
-        engine_on_s,
-        engine_starts: starts,
-        soc_range: (soc_lo, soc_hi),
-        soc_window_violations: window_violations,
-        limit_violations: violations,
-    };
-    Ok(Replay {
-        steps,
-        soc_final,
-        totals,
-    })
+    }
 }
