@@ -135,6 +135,10 @@ fn bad_strategy_presets_are_rejected_clearly() {
             "name = \"x\"\nkind = \"convex\"\n[convex]\nmodes = \"dp\"\nmax_iterations = 100\n[convex.dp]\nsoc_points = 2\n",
             "line 7, key `convex.dp.soc_points`: must be in 3–100001, found 2",
         ),
+        (
+            "name = \"x\"\nkind = \"convex\"\n[convex]\nmodes = \"dp\"\nmax_iterations = 100\n[ convex.dp ]  # the mode DP\n# its grid:\nsoc_points = 2\n",
+            "line 8, key `convex.dp.soc_points`",
+        ),
         ("name = \"x\"\nkind = \"dp\"\n", "[dp]"),
         (
             "name = \"x\"\nkind = \"dp\"\n[dp]\nsoc_points = 2\n",

@@ -139,14 +139,11 @@ impl Gearbox {
             .enumerate()
             .map(|(i, (&r, &e))| {
                 Gear::new(r, e).map_err(|error| ParamError {
-                    key: format!(
-                        "{}[{i}]",
-                        if error.key == "ratio" {
-                            "ratios"
-                        } else {
-                            "efficiency"
-                        }
-                    ),
+                    key: match (error.key.as_str(), efficiencies.len()) {
+                        ("ratio", _) => format!("ratios[{i}]"),
+                        (_, 1) => "efficiency".to_string(),
+                        _ => format!("efficiency[{i}]"),
+                    },
                     ..error
                 })
             })
@@ -196,22 +193,30 @@ impl ShiftSchedule {
         let s = self;
         let rpm = |radps: f64| radps * 30.0 / std::f64::consts::PI;
         for (key, v) in [
-            ("upshift_rpm", s.upshift_low_load_radps),
-            ("upshift_rpm", s.upshift_full_load_radps),
-            ("downshift_rpm", s.downshift_low_load_radps),
-            ("downshift_rpm", s.downshift_full_load_radps),
+            ("upshift_rpm[0]", s.upshift_low_load_radps),
+            ("upshift_rpm[1]", s.upshift_full_load_radps),
+            ("downshift_rpm[0]", s.downshift_low_load_radps),
+            ("downshift_rpm[1]", s.downshift_full_load_radps),
         ] {
             if !(v.is_finite() && v > 0.0) {
                 return Err(ParamError::new(key, "must be positive", rpm(v)));
             }
         }
-        for (down, up) in [
-            (s.downshift_low_load_radps, s.upshift_low_load_radps),
-            (s.downshift_full_load_radps, s.upshift_full_load_radps),
+        for (key, down, up) in [
+            (
+                "downshift_rpm[0]",
+                s.downshift_low_load_radps,
+                s.upshift_low_load_radps,
+            ),
+            (
+                "downshift_rpm[1]",
+                s.downshift_full_load_radps,
+                s.upshift_full_load_radps,
+            ),
         ] {
             if down >= up {
                 return Err(ParamError::new(
-                    "downshift_rpm",
+                    key,
                     format!(
                         "must be below the upshift speed at the same load ({:.0} rpm)",
                         rpm(up)

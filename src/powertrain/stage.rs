@@ -50,11 +50,13 @@ pub struct StageTable {
 impl StageTable {
     /// The memory [`Self::build`] needs for `n_steps` × `n_controls` \[bytes\]:
     /// fuel rate and battery power per entry, once in the rows and once in
-    /// the table they are joined into.
+    /// the table they are joined into, and each row's own bookkeeping.
     pub fn memory_estimate_bytes(n_steps: usize, n_controls: usize) -> u64 {
-        (n_steps as u64)
+        let entries = (n_steps as u64)
             .saturating_mul(n_controls as u64)
-            .saturating_mul(2 * 2 * 8)
+            .saturating_mul(2 * 2 * 8);
+        let per_row = std::mem::size_of::<Row>() as u64 + 8;
+        entries.saturating_add((n_steps as u64).saturating_mul(per_row))
     }
 
     /// Evaluates every control at every step, in parallel over steps in the

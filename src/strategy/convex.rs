@@ -130,6 +130,9 @@ impl ConvexParams {
         if let Some(dp) = &self.dp {
             dp.validate().map_err(|e| e.within("dp"))?;
         }
+        if self.max_memory_bytes == Some(0) {
+            return Err(ParamError::new("max_memory_bytes", "must be positive", 0));
+        }
         if let Some(ool) = &self.ool {
             ool.validate().map_err(|e| e.within("ool"))?;
         }
@@ -675,8 +678,12 @@ impl Convex {
             .map_err(|e| StrategyError::Search(format!("engine map fit: {e}")))?;
         let dt = &problem.table.dt_s;
         let target = problem.soc_target;
-        let corrected = plan_on_plant(problem, |shift| {
-            let aim = (target + shift).clamp(battery.soc_min, battery.soc_max);
+        let corrected = plan_on_plant(problem, |miss| {
+            // The last aim moved by the plant's miss of the target.
+            let aim = miss.map_or(target, |m| {
+                (m.embedded_final + (target - m.plant_final))
+                    .clamp(battery.soc_min, battery.soc_max)
+            });
             let solved = solve_program(
                 &models,
                 dt,

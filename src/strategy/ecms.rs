@@ -6,8 +6,8 @@
 //! within the limits and the SOC window; optionally with separate factors for
 //! discharging and charging, and a linear SOC penalty s·(1 + w·(SOC_t − SOC)/(ΔSOC/2)).
 //! P_ech = V_oc·I is the battery's electrochemical power, the power the SOC
-//! equation sees (dSOC/dt = −I/Q, (2.33)): with it a constant s is PMP with a
-//! constant costate (Onori, Serrao, Rizzoni 2016, ch. 4–5), and the battery's
+//! equation sees (dSOC/dt = −I/Q with coulombic efficiencies of 1, (2.33)):
+//! with it a constant s is PMP with a constant costate (Onori, Serrao, Rizzoni 2016, ch. 4–5), and the battery's
 //! R_0·I² loss is priced; pricing the terminal power instead leaves ECMS
 //! blind to that loss (docs/strategies.md has the measured gaps).
 //!
@@ -188,8 +188,13 @@ pub(crate) struct Found {
 
 /// What planning with one schedule gives on the plant.
 enum Trial {
-    /// A plan over the whole cycle and g = SOC_final − target on the plant.
-    Ends { g: f64, controls: Vec<usize> },
+    /// A plan over the whole cycle, its final SOC on the plant and g =
+    /// SOC_final − target.
+    Ends {
+        g: f64,
+        soc_final: f64,
+        controls: Vec<usize>,
+    },
     /// The plan ran out of the SOC window before the end, below or above.
     LeftWindow { below: bool },
 }
@@ -259,16 +264,24 @@ where
     /// Plans with `(x_before, x_after, k)` and replays the plan on the plant.
     fn trial(&mut self, sched: (f64, f64, usize), i: usize) -> Result<Trial, StrategyError> {
         let trial = match (self.plan)(sched.0, sched.1, sched.2) {
-            Ok(controls) => Trial::Ends {
-                g: plant_soc_final(self.problem, &controls)? - self.target,
-                controls,
-            },
+            Ok(controls) => {
+                let soc_final = plant_soc_final(self.problem, &controls)?;
+                Trial::Ends {
+                    g: soc_final - self.target,
+                    soc_final,
+                    controls,
+                }
+            }
             Err(StrategyError::NoControl { soc, .. }) => Trial::LeftWindow {
                 below: soc < self.target,
             },
             Err(e) => return Err(e),
         };
-        let soc_final = trial.g(self.target) + self.target;
+        let soc_final = match &trial {
+            Trial::Ends { soc_final, .. } => *soc_final,
+            Trial::LeftWindow { below: true } => -1.0,
+            Trial::LeftWindow { below: false } => 2.0,
+        };
         self.observer.on_iteration(i, sched.1, soc_final);
         self.observer
             .on_progress((i as f64 / self.max_iterations as f64).min(1.0));

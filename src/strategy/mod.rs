@@ -278,7 +278,8 @@ pub struct Candidate {
     pub fuel_g_per_s: f64,
     /// Battery terminal power \[W\], positive = discharge.
     pub battery_power_w: f64,
-    /// V_oc·I, the electrochemical power the SOC equation sees \[W\].
+    /// V_oc·I, the electrochemical power \[W\] (what the SOC equation sees
+    /// with coulombic efficiencies of 1).
     pub electrochemical_power_w: f64,
     /// SOC after the step.
     pub soc_next: f64,

@@ -29,21 +29,28 @@ pub(crate) struct Corrected<T> {
     pub solves: usize,
 }
 
-/// Plans with `plan(shift)`, which aims the embedded final SOC at target +
-/// shift and returns the controls, the embedded final SOC and anything else;
-/// while the plant's final SOC misses the target window (at most
-/// [`PLANT_CORRECTIONS`] times), plans again with the shift by which the
-/// plant fell off the embedded model (plant ≈ embedded + offset: aim at
-/// target − offset).
+/// The last plan's embedded final SOC (what the planner aimed at) and the
+/// plant's.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Miss {
+    pub embedded_final: f64,
+    pub plant_final: f64,
+}
+
+/// Plans with `plan(miss)` — `None` first, then the previous plan's
+/// [`Miss`] — which returns the controls, its embedded final SOC and anything
+/// else; plans again while the plant's final SOC misses the target window,
+/// at most [`PLANT_CORRECTIONS`] times. A planner aims the embedded final SOC
+/// at target − (plant − embedded): plant ≈ embedded + offset.
 pub(crate) fn plan_on_plant<T>(
     problem: &Problem,
-    mut plan: impl FnMut(f64) -> Result<(Vec<usize>, f64, T), StrategyError>,
+    mut plan: impl FnMut(Option<Miss>) -> Result<(Vec<usize>, f64, T), StrategyError>,
 ) -> Result<Corrected<T>, StrategyError> {
     let (target, tol) = (problem.soc_target, problem.soc_tolerance);
-    let mut shift = 0.0;
+    let mut miss = None;
     let mut solves = 0;
     loop {
-        let (controls, embedded_final, extra) = plan(shift)?;
+        let (controls, embedded_final, extra) = plan(miss)?;
         solves += 1;
         let plant_final = plant_soc_final(problem, &controls)?;
         if (plant_final - target).abs() <= tol || solves > PLANT_CORRECTIONS {
@@ -53,6 +60,9 @@ pub(crate) fn plan_on_plant<T>(
                 solves,
             });
         }
-        shift = embedded_final - plant_final;
+        miss = Some(Miss {
+            embedded_final,
+            plant_final,
+        });
     }
 }

@@ -152,13 +152,19 @@ pub fn load(name_or_path: &str) -> Result<Box<dyn Strategy>, PresetError> {
 /// own line in its table, else the table's header line.
 fn key_line(text: &str, key: &str) -> Option<usize> {
     let (table, name) = key.rsplit_once('.')?;
+    // A table header, its comment and inner spaces aside: `[ convex.dp ] # …`.
+    let header_of = |l: &str| {
+        let l = l.split('#').next().unwrap_or("").trim();
+        let inner = l.strip_prefix('[')?.strip_suffix(']')?;
+        (!inner.starts_with('[')).then(|| inner.replace(' ', ""))
+    };
     let lines: Vec<&str> = text.lines().collect();
     let header = lines
         .iter()
-        .position(|l| l.trim() == format!("[{table}]"))?;
+        .position(|l| header_of(l).as_deref() == Some(table))?;
     let own = lines[header + 1..]
         .iter()
-        .take_while(|l| !l.trim_start().starts_with('['))
+        .take_while(|l| header_of(l).is_none())
         .position(|l| {
             l.trim_start()
                 .strip_prefix(name)

@@ -2,7 +2,9 @@
 //! control, the battery's tables, the SOC windows, the terminal cost.
 
 use super::moves::battery_current;
+use super::solution::DpError;
 use crate::components::battery::ZeroRcStep;
+use crate::memory::MemoryLimit;
 use crate::param::ParamError;
 use crate::strategy::{Problem, StrategyError};
 use serde::Serialize;
@@ -108,6 +110,14 @@ impl DpInput {
     /// the final window target ± the problem's tolerance.
     pub fn from_problem(problem: &Problem) -> Result<Self, StrategyError> {
         let b = problem.require_battery("DP")?;
+        // The stage table copied (fuel, power) with the engine flags.
+        let (n, nu) = (problem.table.n_steps, problem.table.n_controls);
+        MemoryLimit::or_machine(problem.options.max_memory_bytes)
+            .check(
+                || format!("the DP problem of {n} steps × {nu} controls"),
+                (n as u64).saturating_mul(nu as u64).saturating_mul(17),
+            )
+            .map_err(DpError::from)?;
         let pack = &b.pack;
         let soc_axis = pack.table_breakpoints();
         let voc_v = soc_axis

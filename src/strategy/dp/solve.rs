@@ -38,10 +38,16 @@ pub fn solve_within(
 pub fn memory_estimate_bytes(input: &DpInput, soc_points: usize) -> u64 {
     let (n, m) = (input.n_steps() as u64, soc_points as u64);
     let states = if input.has_engine_state() { 2 } else { 1 };
-    let per_stage = (m + 2) * 8 + std::mem::size_of::<Stage>() as u64;
-    let columns = 2 * 7 * m * 8;
-    let plan = n * 16;
-    (states * n).saturating_mul(per_stage) + columns + plan
+    let per_stage = m
+        .saturating_add(2)
+        .saturating_mul(8)
+        .saturating_add(std::mem::size_of::<Stage>() as u64);
+    let columns = m.saturating_mul(2 * 7 * 8);
+    let plan = n.saturating_mul(16);
+    (states * n)
+        .saturating_mul(per_stage)
+        .saturating_add(columns)
+        .saturating_add(plan)
 }
 
 /// What a solve of `input` on `soc_points` points is, for a memory error.

@@ -2,7 +2,8 @@
 //! plant correction.
 
 use super::input::{DpInput, TerminalCost};
-use super::solve::{solve, solve_within};
+use super::solution::DpError;
+use super::solve::solve_within;
 use crate::memory::MemoryLimit;
 use crate::param::ParamError;
 use crate::strategy::plant::plan_on_plant;
@@ -102,9 +103,14 @@ impl DpParams {
 const PRICING_POINTS: usize = 101;
 
 /// The SOC's marginal fuel value at x₀ \[g per unit SOC\], −∂J₀/∂x by a
-/// central difference of two pre-solve cells (one-sided at a window edge);
-/// `None` where J₀ is not finite on both sides.
-pub fn marginal_soc_value(input: &DpInput, observer: &mut dyn Observer) -> Option<f64> {
+/// central difference of two pre-solve cells (one-sided at a window edge)
+/// within `limit`; `None` where J₀ is not finite on both sides or the final
+/// window cannot be reached (the solve proper then says why).
+pub fn marginal_soc_value(
+    input: &DpInput,
+    limit: MemoryLimit,
+    observer: &mut dyn Observer,
+) -> Result<Option<f64>, DpError> {
     // Priced without a terminal cost: copy the problem only when it has one.
     let unpriced;
     let input = if input.terminal == TerminalCost::NONE {
@@ -116,8 +122,11 @@ pub fn marginal_soc_value(input: &DpInput, observer: &mut dyn Observer) -> Optio
         };
         &unpriced
     };
-    let sol = solve(input, PRICING_POINTS, observer).ok()?;
-    sol.initial_gradient(input).map(|g| (-g).max(0.0))
+    match solve_within(input, PRICING_POINTS, limit, observer) {
+        Ok(sol) => Ok(sol.initial_gradient(input).map(|g| (-g).max(0.0))),
+        Err(DpError::Unreachable { .. }) => Ok(None),
+        Err(e) => Err(e),
+    }
 }
 
 /// The DP strategy.
@@ -157,7 +166,9 @@ impl Strategy for Dp {
         let price = match self.params.terminal_cost {
             TerminalSetting::None => None,
             TerminalSetting::Fixed => self.params.terminal_cost_g_per_soc,
-            TerminalSetting::Marginal => marginal_soc_value(&input, &mut crate::strategy::Silent),
+            TerminalSetting::Marginal => {
+                marginal_soc_value(&input, limit, &mut crate::strategy::Silent)?
+            }
         };
         let terminal = |reference: f64| match price {
             Some(g) => TerminalCost {
@@ -168,7 +179,9 @@ impl Strategy for Dp {
             None => TerminalCost::NONE,
         };
         let mut evaluations = 0;
-        let corrected = plan_on_plant(problem, |shift| {
+        let corrected = plan_on_plant(problem, |miss| {
+            // The final window shifted by the plant's offset from the embedded model.
+            let shift = miss.map_or(0.0, |m| m.embedded_final - m.plant_final);
             input.soc_final_min = (target - tol + shift).max(lo_limit);
             input.soc_final_max = (target + tol + shift).min(hi_limit);
             input.terminal = terminal(target + shift);

@@ -247,7 +247,9 @@ fn the_marginal_soc_value_equals_the_pmp_costate() {
     )
     .unwrap();
     let input = DpInput::from_problem(&problem).unwrap();
-    let price = marginal_soc_value(&input, &mut crate::strategy::Silent).unwrap();
+    let price = marginal_soc_value(&input, MemoryLimit::machine(), &mut crate::strategy::Silent)
+        .unwrap()
+        .unwrap();
     let pmp = crate::strategy::preset::load("pmp").unwrap();
     let lambda0 = pmp
         .plan(&problem, &mut crate::strategy::Silent)
