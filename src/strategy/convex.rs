@@ -358,136 +358,19 @@ fn solve_scaled(
     max_iterations: u32,
     sizing: Option<Sizing>,
 ) -> Result<Solved, StrategyError> {
-    let n = models.len();
-    let nv = 4 * n + 1;
-    let sigma = 4 * n;
+    let v = Vars { n: models.len() };
     let weight = sizing.map_or(1.0, |z| z.euro_per_g);
-    let (pb, pp, pm, e) = (
-        |k: usize| 4 * k,
-        |k: usize| 4 * k + 1,
-        |k: usize| 4 * k + 2,
-        |k: usize| 4 * k + 3,
-    );
-    let mut p_diag = Vec::new();
-    let mut q = vec![0.0; nv];
-    let mut constant = 0.0;
-    for (k, m) in models.iter().enumerate() {
-        match &m.fit {
-            Some(f) => {
-                let [a0, a1, a2] = f.coefficients;
-                constant += dt[k] * a0;
-                q[pb(k)] = weight * dt[k] * a1;
-                if a2 > 0.0 {
-                    p_diag.push((pb(k), weight * 2.0 * dt[k] * a2));
-                }
-            }
-            None => constant += dt[k] * m.fixed_fuel,
-        }
-    }
-    if let Some(z) = sizing {
-        q[sigma] = z.euro_per_scale;
-    }
-    let p = CscMatrix::new_from_triplets(
-        nv,
-        nv,
-        p_diag.iter().map(|d| d.0).collect(),
-        p_diag.iter().map(|d| d.0).collect(),
-        p_diag.iter().map(|d| d.1).collect(),
-    );
-    let (mut rows, mut cols, mut vals, mut b) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
-    let mut row = 0usize;
-    let mut put = |r: usize, c: usize, v: f64| {
-        rows.push(r);
-        cols.push(c);
-        vals.push(v);
-    };
-    // Zero cone: dynamics (E_0 = σ·E_nominal(SOC₀)), fixed powers, final
-    // energy, and σ = 1 without sizing.
-    for (k, &dt_k) in dt.iter().enumerate().take(n) {
-        put(row, e(k), 1.0);
-        if k > 0 {
-            put(row, e(k - 1), -1.0);
-        } else {
-            put(row, sigma, -battery.kj_per_soc * soc0);
-        }
-        put(row, pp(k), dt_k / battery.eta_dis);
-        put(row, pm(k), -battery.eta_chg * dt_k);
-        b.push(0.0);
-        row += 1;
-    }
-    if sizing.is_none() {
-        put(row, sigma, 1.0);
-        b.push(1.0);
-        row += 1;
-    }
-    for (k, m) in models.iter().enumerate() {
-        if m.fit.is_none() {
-            put(row, pb(k), 1.0);
-            b.push(m.lo_kw);
-            row += 1;
-        }
-    }
-    put(row, e(n - 1), 1.0);
-    put(row, sigma, -battery.kj_per_soc * soc_final);
-    b.push(0.0);
-    row += 1;
-    let zero_rows = row;
-    // Nonnegative cone: bounds.
-    // sign·x_c ≤ sign·(limit + per_sigma·σ), i.e. s = sign·(limit + per_sigma·σ − x_c) ≥ 0.
-    let mut bound =
-        |row: &mut usize, c: usize, sign: f64, limit: f64, per_sigma: f64, b: &mut Vec<f64>| {
-            put(*row, c, sign);
-            if per_sigma != 0.0 {
-                put(*row, sigma, -sign * per_sigma);
-            }
-            b.push(sign * limit);
-            *row += 1;
-        };
-    let (e_min, e_max) = (
-        battery.kj_per_soc * battery.soc_min,
-        battery.kj_per_soc * battery.soc_max,
-    );
-    for (k, m) in models.iter().enumerate() {
-        if m.fit.is_some() {
-            bound(&mut row, pb(k), 1.0, m.hi_kw, 0.0, &mut b);
-            bound(&mut row, pb(k), -1.0, m.lo_kw, 0.0, &mut b);
-        }
-        bound(&mut row, pp(k), -1.0, 0.0, 0.0, &mut b);
-        bound(&mut row, pm(k), -1.0, 0.0, 0.0, &mut b);
-        bound(&mut row, pp(k), 1.0, 0.0, battery.p_dis_max_kw, &mut b);
-        bound(&mut row, pm(k), 1.0, 0.0, battery.p_chg_max_kw, &mut b);
-        if k + 1 < n {
-            bound(&mut row, e(k), 1.0, 0.0, e_max, &mut b);
-            bound(&mut row, e(k), -1.0, 0.0, e_min, &mut b);
-        }
-    }
-    if let Some(z) = sizing {
-        bound(&mut row, sigma, 1.0, z.scale_range.1, 0.0, &mut b);
-        bound(&mut row, sigma, -1.0, z.scale_range.0, 0.0, &mut b);
-    }
-    let nonneg_rows = row - zero_rows;
-    // Second-order cones: y = P⁺ − P⁻ − P_b, σ·y ≥ ρ_d P⁺² + ρ_c P⁻².
-    let (sd, sc) = (2.0 * battery.rho_dis.sqrt(), 2.0 * battery.rho_chg.sqrt());
-    for k in 0..n {
-        for (offset, sign) in [(0, -1.0), (1, 1.0)] {
-            put(row + offset, pp(k), -1.0);
-            put(row + offset, pm(k), 1.0);
-            put(row + offset, pb(k), 1.0);
-            put(row + offset, sigma, sign);
-            b.push(0.0);
-        }
-        put(row + 2, pp(k), -sd);
-        b.push(0.0);
-        put(row + 3, pm(k), -sc);
-        b.push(0.0);
-        row += 4;
-    }
-    let a = CscMatrix::new_from_triplets(row, nv, rows, cols, vals);
+    let (p, q, constant) = objective(models, dt, v, weight, sizing);
+    let mut rows = Rows::default();
+    let zero_rows = rows.equalities(models, dt, battery, v, (soc0, soc_final), sizing);
+    let nonneg_rows = rows.bounds(models, battery, v, sizing);
+    rows.battery_cones(battery, v);
+    let (a, b) = rows.matrix(v);
     let mut cones = vec![
         SupportedConeT::ZeroConeT(zero_rows),
         SupportedConeT::NonnegativeConeT(nonneg_rows),
     ];
-    cones.extend((0..n).map(|_| SupportedConeT::SecondOrderConeT(4)));
+    cones.extend((0..v.n).map(|_| SupportedConeT::SecondOrderConeT(4)));
     let settings = DefaultSettings {
         verbose: false,
         max_iter: max_iterations,
@@ -512,22 +395,238 @@ fn solve_scaled(
             }
         )));
     }
+    Ok(read_solution(models, dt, battery, v, s, (weight, constant)))
+}
+
+/// The program's variables per step k: P_b, P⁺, P⁻, E_k \[kW, kW, kW, kJ\],
+/// then σ.
+#[derive(Clone, Copy)]
+struct Vars {
+    n: usize,
+}
+
+impl Vars {
+    fn count(self) -> usize {
+        4 * self.n + 1
+    }
+    fn pb(self, k: usize) -> usize {
+        4 * k
+    }
+    fn pp(self, k: usize) -> usize {
+        4 * k + 1
+    }
+    fn pm(self, k: usize) -> usize {
+        4 * k + 2
+    }
+    fn e(self, k: usize) -> usize {
+        4 * k + 3
+    }
+    fn sigma(self) -> usize {
+        4 * self.n
+    }
+}
+
+/// The objective ½xᵀPx + qᵀx (fuel, weighted by `weight`, and the battery's
+/// cost when sizing) and its constant \[g\].
+fn objective(
+    models: &[StepModel],
+    dt: &[f64],
+    v: Vars,
+    weight: f64,
+    sizing: Option<Sizing>,
+) -> (CscMatrix<f64>, Vec<f64>, f64) {
+    let mut p_diag = Vec::new();
+    let mut q = vec![0.0; v.count()];
+    let mut constant = 0.0;
+    for (k, m) in models.iter().enumerate() {
+        match &m.fit {
+            Some(f) => {
+                let [a0, a1, a2] = f.coefficients;
+                constant += dt[k] * a0;
+                q[v.pb(k)] = weight * dt[k] * a1;
+                if a2 > 0.0 {
+                    p_diag.push((v.pb(k), weight * 2.0 * dt[k] * a2));
+                }
+            }
+            None => constant += dt[k] * m.fixed_fuel,
+        }
+    }
+    if let Some(z) = sizing {
+        q[v.sigma()] = z.euro_per_scale;
+    }
+    let p = CscMatrix::new_from_triplets(
+        v.count(),
+        v.count(),
+        p_diag.iter().map(|d| d.0).collect(),
+        p_diag.iter().map(|d| d.0).collect(),
+        p_diag.iter().map(|d| d.1).collect(),
+    );
+    (p, q, constant)
+}
+
+/// The constraint matrix A and right-hand side b, row by row.
+#[derive(Default)]
+struct Rows {
+    rows: Vec<usize>,
+    cols: Vec<usize>,
+    vals: Vec<f64>,
+    b: Vec<f64>,
+    row: usize,
+}
+
+impl Rows {
+    fn put(&mut self, r: usize, c: usize, v: f64) {
+        self.rows.push(r);
+        self.cols.push(c);
+        self.vals.push(v);
+    }
+
+    /// sign·x_c ≤ sign·(limit + per_sigma·σ), i.e. s = sign·(limit +
+    /// per_sigma·σ − x_c) ≥ 0.
+    fn bound(&mut self, v: Vars, c: usize, sign: f64, limit: f64, per_sigma: f64) {
+        let row = self.row;
+        self.put(row, c, sign);
+        if per_sigma != 0.0 {
+            self.put(row, v.sigma(), -sign * per_sigma);
+        }
+        self.b.push(sign * limit);
+        self.row += 1;
+    }
+
+    /// Zero cone: the dynamics (E_0 = σ·E_nominal(SOC₀)), the fixed powers,
+    /// the final energy, and σ = 1 without sizing. Returns its rows.
+    fn equalities(
+        &mut self,
+        models: &[StepModel],
+        dt: &[f64],
+        battery: &BatteryModel,
+        v: Vars,
+        (soc0, soc_final): (f64, f64),
+        sizing: Option<Sizing>,
+    ) -> usize {
+        let n = v.n;
+        for (k, &dt_k) in dt.iter().enumerate().take(n) {
+            let row = self.row;
+            self.put(row, v.e(k), 1.0);
+            if k > 0 {
+                self.put(row, v.e(k - 1), -1.0);
+            } else {
+                self.put(row, v.sigma(), -battery.kj_per_soc * soc0);
+            }
+            self.put(row, v.pp(k), dt_k / battery.eta_dis);
+            self.put(row, v.pm(k), -battery.eta_chg * dt_k);
+            self.b.push(0.0);
+            self.row += 1;
+        }
+        if sizing.is_none() {
+            let row = self.row;
+            self.put(row, v.sigma(), 1.0);
+            self.b.push(1.0);
+            self.row += 1;
+        }
+        for (k, m) in models.iter().enumerate() {
+            if m.fit.is_none() {
+                let row = self.row;
+                self.put(row, v.pb(k), 1.0);
+                self.b.push(m.lo_kw);
+                self.row += 1;
+            }
+        }
+        let row = self.row;
+        self.put(row, v.e(n - 1), 1.0);
+        self.put(row, v.sigma(), -battery.kj_per_soc * soc_final);
+        self.b.push(0.0);
+        self.row += 1;
+        self.row
+    }
+
+    /// Nonnegative cone: the power, energy and scale bounds. Returns its rows.
+    fn bounds(
+        &mut self,
+        models: &[StepModel],
+        battery: &BatteryModel,
+        v: Vars,
+        sizing: Option<Sizing>,
+    ) -> usize {
+        let first = self.row;
+        let (e_min, e_max) = (
+            battery.kj_per_soc * battery.soc_min,
+            battery.kj_per_soc * battery.soc_max,
+        );
+        for (k, m) in models.iter().enumerate() {
+            if m.fit.is_some() {
+                self.bound(v, v.pb(k), 1.0, m.hi_kw, 0.0);
+                self.bound(v, v.pb(k), -1.0, m.lo_kw, 0.0);
+            }
+            self.bound(v, v.pp(k), -1.0, 0.0, 0.0);
+            self.bound(v, v.pm(k), -1.0, 0.0, 0.0);
+            self.bound(v, v.pp(k), 1.0, 0.0, battery.p_dis_max_kw);
+            self.bound(v, v.pm(k), 1.0, 0.0, battery.p_chg_max_kw);
+            if k + 1 < v.n {
+                self.bound(v, v.e(k), 1.0, 0.0, e_max);
+                self.bound(v, v.e(k), -1.0, 0.0, e_min);
+            }
+        }
+        if let Some(z) = sizing {
+            self.bound(v, v.sigma(), 1.0, z.scale_range.1, 0.0);
+            self.bound(v, v.sigma(), -1.0, z.scale_range.0, 0.0);
+        }
+        self.row - first
+    }
+
+    /// Second-order cones: y = P⁺ − P⁻ − P_b, σ·y ≥ ρ_d P⁺² + ρ_c P⁻².
+    fn battery_cones(&mut self, battery: &BatteryModel, v: Vars) {
+        let (sd, sc) = (2.0 * battery.rho_dis.sqrt(), 2.0 * battery.rho_chg.sqrt());
+        for k in 0..v.n {
+            let row = self.row;
+            for (offset, sign) in [(0, -1.0), (1, 1.0)] {
+                self.put(row + offset, v.pp(k), -1.0);
+                self.put(row + offset, v.pm(k), 1.0);
+                self.put(row + offset, v.pb(k), 1.0);
+                self.put(row + offset, v.sigma(), sign);
+                self.b.push(0.0);
+            }
+            self.put(row + 2, v.pp(k), -sd);
+            self.b.push(0.0);
+            self.put(row + 3, v.pm(k), -sc);
+            self.b.push(0.0);
+            self.row += 4;
+        }
+    }
+
+    fn matrix(self, v: Vars) -> (CscMatrix<f64>, Vec<f64>) {
+        let a = CscMatrix::new_from_triplets(self.row, v.count(), self.rows, self.cols, self.vals);
+        (a, self.b)
+    }
+}
+
+/// The solution: P_b and the SOC per step, the fuel on the fitted models, the
+/// cones' largest slack.
+fn read_solution(
+    models: &[StepModel],
+    dt: &[f64],
+    battery: &BatteryModel,
+    v: Vars,
+    s: &clarabel::solver::DefaultSolution<f64>,
+    (weight, constant): (f64, f64),
+) -> Solved {
+    let n = v.n;
     let x = &s.x;
-    let scale = x[sigma];
+    let scale = x[v.sigma()];
     let (mut slack_max_w, mut slack_step) = (0.0f64, 0);
     for k in 0..n {
-        let y = x[pp(k)] - x[pm(k)] - x[pb(k)];
+        let y = x[v.pp(k)] - x[v.pm(k)] - x[v.pb(k)];
         let loss =
-            (battery.rho_dis * x[pp(k)].powi(2) + battery.rho_chg * x[pm(k)].powi(2)) / scale;
+            (battery.rho_dis * x[v.pp(k)].powi(2) + battery.rho_chg * x[v.pm(k)].powi(2)) / scale;
         let slack = (y - loss) * 1000.0;
         if slack > slack_max_w {
             (slack_max_w, slack_step) = (slack, k);
         }
     }
-    Ok(Solved {
-        p_b_kw: (0..n).map(|k| x[pb(k)]).collect(),
+    Solved {
+        p_b_kw: (0..n).map(|k| x[v.pb(k)]).collect(),
         soc: (0..n)
-            .map(|k| x[e(k)] / (battery.kj_per_soc * scale))
+            .map(|k| x[v.e(k)] / (battery.kj_per_soc * scale))
             .collect(),
         objective_fuel_g: constant
             + models
@@ -536,7 +635,7 @@ fn solve_scaled(
                 .filter_map(|(k, m)| {
                     m.fit.map(|f| {
                         let [_, a1, a2] = f.coefficients;
-                        dt[k] * x[pb(k)] * (a1 + a2 * x[pb(k)])
+                        dt[k] * x[v.pb(k)] * (a1 + a2 * x[v.pb(k)])
                     })
                 })
                 .sum::<f64>(),
@@ -547,7 +646,7 @@ fn solve_scaled(
         solve_time_s: s.solve_time,
         slack_max_w,
         slack_step,
-    })
+    }
 }
 
 /// The controls that track the optimum's SOC trajectory on the embedded model.
