@@ -132,6 +132,8 @@ impl Crew {
             *self.job.get() = Some(work as JobRef);
         }
         self.done.store(0, Ordering::Relaxed);
+        // A panic of the previous round may have unwound past its check.
+        self.panicked.store(false, Ordering::Relaxed);
         let epoch = (self.state.load(Ordering::Relaxed) >> 32) + 1;
         self.state
             .store((epoch << 32) | ((chunks as u64) << 16), Ordering::Release);
@@ -165,7 +167,8 @@ impl Crew {
         let close = Close(self, chunks);
         while self.claim_and_run() {}
         drop(close);
-        if self.panicked.load(Ordering::Acquire) {
+        // The flag is the round's: taken here, so a later round starts clean.
+        if self.panicked.swap(false, Ordering::AcqRel) {
             panic!("a chunk of a crew round panicked");
         }
     }
@@ -233,11 +236,15 @@ impl Crew {
         true
     }
 
-    /// A helper: runs chunks until the crew is finished.
+    /// A helper: runs chunks until the crew is finished. A chunk that panics
+    /// is counted done and flagged (the round's caller panics); the helper
+    /// stays for the next rounds.
     fn help(&self) {
         let mut spins = 0u32;
         while !self.finished.load(Ordering::Acquire) {
-            if self.claim_and_run() {
+            let ran =
+                std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| self.claim_and_run()));
+            if ran.unwrap_or(true) {
                 spins = 0;
             } else {
                 backoff(&mut spins);
@@ -329,5 +336,27 @@ mod tests {
             });
             assert!(result.is_err(), "chunk {bad}");
         }
+    }
+
+    /// After a round that panicked (and was caught), the next round of the
+    /// same crew runs every chunk and does not panic.
+    #[test]
+    fn a_round_after_a_panicked_one_runs_clean() {
+        let data = Threads::from_count(2).install(|| {
+            let mut data = vec![0u32; 640];
+            Crew::with(true, |crew| {
+                let failed = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+                    crew.round(10, &|c| assert!(c != 3, "chunk 3 fails"))
+                }));
+                assert!(failed.is_err());
+                crew.for_chunks_mut(&mut data, 64, |start, part| {
+                    for (j, v) in part.iter_mut().enumerate() {
+                        *v = (start + j) as u32;
+                    }
+                });
+            });
+            data
+        });
+        assert!(data.iter().enumerate().all(|(i, &v)| v == i as u32));
     }
 }
