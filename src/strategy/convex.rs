@@ -147,6 +147,57 @@ impl ConvexParams {
     }
 }
 
+/// Why the convex program could not be set up or solved.
+#[derive(Debug, thiserror::Error)]
+pub enum ConvexError {
+    /// clarabel refused the program's data.
+    #[error("convex program: {0}")]
+    Setup(#[from] clarabel::solver::SolverError),
+    /// clarabel ended with another status than `Solved`.
+    #[error(
+        "the convex program was not solved: clarabel status {status:?} after {iterations} iterations{}",
+        if matches!(status, SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible) {
+            " (no power split of these modes reaches the final SOC within the window and limits)"
+        } else {
+            ""
+        }
+    )]
+    NotSolved {
+        /// clarabel's status.
+        status: SolverStatus,
+        /// Its iterations.
+        iterations: u32,
+    },
+    /// The battery has no value at the target SOC.
+    #[error("battery at SOC {soc}: {limit}")]
+    Battery {
+        /// The SOC.
+        soc: f64,
+        /// Why.
+        limit: crate::components::battery::BatteryLimit,
+    },
+    /// The engine map could not be fitted.
+    #[error("engine map fit: {0}")]
+    EngineFit(#[from] crate::fit::FitError),
+    /// The mode plan does not have one control per step.
+    #[error("the mode plan has {controls} controls for {steps} steps")]
+    ModePlan {
+        /// Controls given.
+        controls: usize,
+        /// Steps.
+        steps: usize,
+    },
+    /// Sizing needs a cycle that covers a distance.
+    #[error("the cycle covers no distance")]
+    NoDistance,
+}
+
+impl From<ConvexError> for StrategyError {
+    fn from(error: ConvexError) -> Self {
+        Self::Convex(Box::new(error))
+    }
+}
+
 /// A cone slack below this (W) counts as tight.
 pub const TIGHT_W: f64 = 1.0;
 
@@ -376,24 +427,16 @@ fn solve_scaled(
         max_iter: max_iterations,
         ..DefaultSettings::default()
     };
-    let mut solver = DefaultSolver::new(&p, &q, &a, &b, &cones, settings)
-        .map_err(|e| StrategyError::Search(format!("convex program: {e}")))?;
+    let mut solver =
+        DefaultSolver::new(&p, &q, &a, &b, &cones, settings).map_err(ConvexError::from)?;
     solver.solve();
     let s = &solver.solution;
     if s.status != SolverStatus::Solved {
-        return Err(StrategyError::Search(format!(
-            "the convex program was not solved: clarabel status {:?} after {} iterations{}",
-            s.status,
-            s.iterations,
-            if matches!(
-                s.status,
-                SolverStatus::PrimalInfeasible | SolverStatus::AlmostPrimalInfeasible
-            ) {
-                " (no power split of these modes reaches the final SOC within the window and limits)"
-            } else {
-                ""
-            }
-        )));
+        return Err(ConvexError::NotSolved {
+            status: s.status,
+            iterations: s.iterations,
+        }
+        .into());
     }
     Ok(read_solution(models, dt, battery, v, s, (weight, constant)))
 }
@@ -680,10 +723,10 @@ impl Convex {
         let x = problem.soc_target;
         let v = pack
             .open_circuit_v(x)
-            .map_err(|e| StrategyError::Search(format!("battery at SOC {x}: {e}")))?;
+            .map_err(|limit| ConvexError::Battery { soc: x, limit })?;
         let r = |discharging: bool| {
             pack.r0_ohm(x, discharging)
-                .map_err(|e| StrategyError::Search(format!("battery at SOC {x}: {e}")))
+                .map_err(|limit| ConvexError::Battery { soc: x, limit })
         };
         // The currents the zero-RC step allows at V_oc: the current limits and
         // the terminal-voltage window (ZeroRcStep), as chemical powers V_oc·I.
@@ -755,11 +798,11 @@ impl Convex {
     ) -> Result<Plan, StrategyError> {
         let battery = Self::battery(problem)?;
         if mode_controls.len() != problem.table.n_steps {
-            return Err(StrategyError::Search(format!(
-                "the mode plan has {} controls for {} steps",
-                mode_controls.len(),
-                problem.table.n_steps
-            )));
+            return Err(ConvexError::ModePlan {
+                controls: mode_controls.len(),
+                steps: problem.table.n_steps,
+            }
+            .into());
         }
         let models = step_models(problem, mode_controls);
         let fitted: Vec<&ConvexQuadratic> = models.iter().filter_map(|m| m.fit.as_ref()).collect();
@@ -774,7 +817,7 @@ impl Convex {
             .engine()
             .map(|e| engine_fuel_fit(e, ENGINE_FIT_SPEEDS, ENGINE_FIT_TORQUES))
             .transpose()
-            .map_err(|e| StrategyError::Search(format!("engine map fit: {e}")))?;
+            .map_err(ConvexError::from)?;
         let dt = &problem.table.dt_s;
         let target = problem.soc_target;
         let corrected = plan_on_plant(problem, |miss| {
@@ -913,7 +956,7 @@ impl Convex {
         let models = step_models(problem, mode_controls);
         let distance_km = problem.cycle.stats().distance_m / 1000.0;
         if distance_km <= 0.0 {
-            return Err(StrategyError::Search("the cycle covers no distance".into()));
+            return Err(ConvexError::NoDistance.into());
         }
         let density = problem
             .powertrain

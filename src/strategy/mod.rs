@@ -329,6 +329,9 @@ pub enum StrategyError {
     /// A parameter of the request is outside its domain.
     #[error(transparent)]
     Parameter(Box<crate::param::ParamError>),
+    /// The convex program cannot be set up or solved.
+    #[error(transparent)]
+    Convex(Box<convex::ConvexError>),
     /// The DP cannot be solved (its input, its memory, an unreachable window).
     #[error(transparent)]
     Dp(Box<dp::DpError>),
