@@ -29,40 +29,30 @@ pub fn preset_toml(name: &str) -> Option<&'static str> {
     })
 }
 
+/// The `[section]` of the embedded preset `name` (presets name their
+/// section after themselves).
+fn embedded_section<T: serde::de::DeserializeOwned>(name: &str) -> T {
+    let text = preset_toml(name).expect("embedded");
+    toml::from_str::<toml::Table>(text)
+        .ok()
+        .and_then(|t| t.get(name).cloned())
+        .and_then(|section| section.try_into().ok())
+        .expect("the embedded presets parse (tested)")
+}
+
 /// The parameters of the embedded `dp` preset.
 pub fn dp_params() -> DpParams {
-    #[derive(Deserialize)]
-    struct File {
-        dp: DpParams,
-    }
-    let text = preset_toml("dp").expect("embedded");
-    toml::from_str::<File>(text)
-        .map(|f| f.dp)
-        .expect("the embedded dp preset parses (tested)")
+    embedded_section("dp")
 }
 
 /// The parameters of the embedded `ool` preset.
 pub fn ool_params() -> OolParams {
-    #[derive(Deserialize)]
-    struct File {
-        ool: OolParams,
-    }
-    let text = preset_toml("ool").expect("embedded");
-    toml::from_str::<File>(text)
-        .map(|f| f.ool)
-        .expect("the embedded ool preset parses (tested)")
+    embedded_section("ool")
 }
 
 /// The parameters of the embedded `convex` preset.
 pub fn convex_params() -> ConvexParams {
-    #[derive(Deserialize)]
-    struct File {
-        convex: ConvexParams,
-    }
-    let text = preset_toml("convex").expect("embedded");
-    toml::from_str::<File>(text)
-        .map(|f| f.convex)
-        .expect("the embedded convex preset parses (tested)")
+    embedded_section("convex")
 }
 
 /// A strategy preset that cannot be loaded.
