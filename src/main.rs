@@ -47,7 +47,7 @@ enum Command {
         /// A built-in cycle name or a path to a CSV file.
         #[arg(long)]
         cycle: String,
-        /// A strategy preset (ool, ecms, aecms, pmp, dp, convex) or a path to a TOML file;
+        /// A strategy preset (ool, thermostat, ecms, aecms, pmp, dp, convex) or a path to a TOML file;
         /// vehicles without a battery use gear_only.
         #[arg(long, default_value = "ecms")]
         strategy: String,
@@ -72,7 +72,7 @@ enum Command {
     /// the DP optimum and the fuel saved against the conventional baseline.
     Bench {
         /// Vehicle presets or TOML files, comma-separated (default: the hybrid
-        /// presets and `conventional`).
+        /// presets and the conventional baseline `mazda3`).
         #[arg(long, value_delimiter = ',')]
         vehicles: Option<Vec<String>>,
         /// Cycles or CSV files, comma-separated (default: every standard cycle).

@@ -12,7 +12,7 @@ import sys
 
 import hevopt
 
-STRATEGIES = ["ool", "ecms", "aecms", "pmp", "dp", "convex"]
+STRATEGIES = ["ool", "thermostat", "ecms", "aecms", "pmp", "dp", "convex"]
 
 
 def main() -> None:

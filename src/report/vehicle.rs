@@ -4,6 +4,7 @@ use serde::Serialize;
 
 use super::SCHEMA_VERSION;
 use crate::roadload::Resistance;
+use crate::strategy::calibration::{self, Calibration};
 use crate::vehicle::Vehicle;
 
 /// The `vehicle` object of the JSON reports. Parameters that the vehicle
@@ -88,10 +89,14 @@ pub fn vehicle_json(v: &Vehicle) -> String {
     struct Doc<'a> {
         schema_version: u32,
         vehicle: &'a Vehicle,
+        /// The causal controllers' derived calibration (hybrids only).
+        #[serde(skip_serializing_if = "Option::is_none")]
+        calibration: Option<Calibration>,
     }
     let mut s = serde_json::to_string_pretty(&Doc {
         schema_version: SCHEMA_VERSION,
         vehicle: v,
+        calibration: calibration::derive(v),
     })
     .unwrap_or_default();
     s.push('\n');
@@ -151,6 +156,16 @@ pub fn vehicle_text(v: &Vehicle) -> String {
     }
     if let Some(b) = &v.battery {
         out.push_str(&battery_text(b));
+    }
+    if let Some(c) = calibration::derive(v) {
+        out.push_str(&format!(
+            "Causal calibration (derived): source marginal efficiency η′ {:.3} → A-ECMS s₀ = {:.3}; \
+             thermostat engine-on at {:.1} kW, SOC band ±{:.4}\n",
+            c.source_marginal_efficiency,
+            c.equivalence_factor,
+            c.engine_on_power_w / 1e3,
+            c.soc_band
+        ));
     }
     out
 }

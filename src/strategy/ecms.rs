@@ -32,16 +32,24 @@
 //! the result stays at the optimum.
 //!
 //! **Adaptive ECMS** (Onori, Serrao, Rizzoni 2016, ch. 5): no knowledge of the
-//! cycle; s follows the SOC: continuously s(t) = s₀ + k_p·(SOC_r − SOC) + k_i·∫(SOC_r − SOC)dt,
-//! or with a period T, s_{j+1} = (s_j + s_{j−1})/2 + k_p·(SOC_r − SOC(jT)); the
-//! reference SOC_r is the target less the share of the kinetic energy braking
-//! would regenerate ([`Problem::soc_reference`]), so that the final stop does
-//! not overcharge.
+//! cycle; s follows the SOC the car measures ([`causal`](super::causal)),
+//! from the vehicle's derived s₀ = 1/η′ ([`calibration`]), by one of three
+//! laws ([`AdaptationLaw`]): continuous feedback s(t) = s₀ + k_p·e + k_i·∫e dt;
+//! the book's periodic law s_{j+1} = (s_j + s_{j−1})/2 + k_p·e(jT); or an
+//! estimate from the recent driving (after Musardo, Rizzoni et al. 2005):
+//! every T seconds, the middle of the factors with which ECMS, replayed over
+//! the past W seconds of demand from the SOC measured then, would have
+//! brought the SOC back to its reference, plus k_p·e. The error e = SOC_r −
+//! SOC is taken against the target less the share of the kinetic energy
+//! braking would regenerate ([`Problem::soc_reference`]), so that the final
+//! stop does not overcharge.
 
 use serde::Serialize;
 
+use super::calibration;
+use super::causal::MeasuredSoc;
 use super::plant::plant_soc_final;
-use super::{Observer, Plan, Problem, Strategy, StrategyError};
+use super::{Candidate, Observer, Plan, Problem, Strategy, StrategyError};
 use crate::param::{ParamError, pair};
 
 /// Parameters of ECMS.
@@ -109,8 +117,8 @@ impl EcmsParams {
     }
 }
 
-/// One step of ECMS: the control of least equivalent fuel at `soc`.
-/// Returns (control, next SOC) or `None`; counts evaluations.
+/// One step of ECMS: the candidate of least equivalent fuel at `soc`, or
+/// `None`; counts evaluations.
 #[inline]
 pub(crate) fn best_control(
     problem: &Problem,
@@ -119,10 +127,10 @@ pub(crate) fn best_control(
     s_discharge: f64,
     s_charge: f64,
     evaluations: &mut u64,
-) -> Option<(usize, f64)> {
+) -> Option<Candidate> {
     let lhv = problem.lhv_j_per_g();
     *evaluations += problem.table.entries(k);
-    let mut best: Option<(f64, usize, f64)> = None;
+    let mut best: Option<(f64, Candidate)> = None;
     for c in problem.candidates(k, soc) {
         let s = if c.battery_power_w >= 0.0 {
             s_discharge
@@ -131,10 +139,10 @@ pub(crate) fn best_control(
         };
         let cost = c.fuel_g_per_s + s * c.electrochemical_power_w / lhv;
         if best.is_none_or(|b| cost < b.0) {
-            best = Some((cost, c.control, c.soc_next));
+            best = Some((cost, c));
         }
     }
-    best.map(|b| (b.1, b.2))
+    best.map(|b| b.1)
 }
 
 /// ECMS with a fixed factor over the whole cycle (the embedded model).
@@ -166,15 +174,15 @@ pub fn plan_schedule(
             (1.0 + params.soc_penalty_weight * (problem.soc_target - soc) / half).max(0.1);
         let s_dis = s * penalty;
         let s_chg = s_dis * params.charge_factor_ratio.unwrap_or(1.0);
-        let (u, next) = best_control(problem, k, soc, s_dis, s_chg, evaluations).ok_or(
+        let c = best_control(problem, k, soc, s_dis, s_chg, evaluations).ok_or(
             StrategyError::NoControl {
                 step: k,
                 time_s: problem.demands[k].time_s,
                 soc,
             },
         )?;
-        controls.push(u);
-        soc = next;
+        controls.push(c.control);
+        soc = c.soc_next;
     }
     Ok(controls)
 }
@@ -584,20 +592,41 @@ impl Strategy for Ecms {
     }
 }
 
+/// How A-ECMS adapts s.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum AdaptationLaw {
+    /// Continuous SOC feedback, s(t) = s₀ + k_p·e + k_i·∫e dt.
+    #[default]
+    Feedback,
+    /// Onori's discrete law: every T seconds s_{j+1} = (s_j + s_{j−1})/2 + k_p·e(jT).
+    Periodic,
+    /// Every T seconds, the factors that would have kept the past W seconds
+    /// charge-sustaining: s̄ is moved just into their range; s = s̄ + k_p·e.
+    Window,
+}
+
 /// Parameters of adaptive ECMS.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct AdaptiveParams {
-    /// s₀.
-    pub initial_factor: f64,
+    /// The adaptation law.
+    #[serde(default)]
+    pub law: AdaptationLaw,
+    /// s₀; `None`: the vehicle's derived factor 1/η′ ([`calibration::derive`]).
+    #[serde(default)]
+    pub initial_factor: Option<f64>,
     /// k_p \[1/SOC\].
     pub proportional_gain: f64,
-    /// k_i \[1/(SOC·s)\] (continuous law only).
+    /// k_i \[1/(SOC·s)\] (feedback law only).
     #[serde(default)]
     pub integral_gain: f64,
-    /// T \[s\]: update s every T seconds (Onori's periodic law); `None`: continuously.
+    /// T \[s\]: the update period of the periodic and window laws.
     #[serde(default)]
     pub update_period_s: Option<f64>,
+    /// W \[s\]: the window law's past horizon.
+    #[serde(default)]
+    pub window_s: Option<f64>,
     /// Bounds on s.
     pub factor_limits: [f64; 2],
     /// Share of the kinetic energy the SOC reference leaves room for
@@ -617,11 +646,13 @@ impl AdaptiveParams {
                 pair(a, b),
             ));
         }
-        if !(self.initial_factor >= a && self.initial_factor <= b) {
+        if let Some(s0) = self.initial_factor
+            && !(s0 >= a && s0 <= b)
+        {
             return Err(ParamError::new(
                 "initial_factor",
                 format!("must be within factor_limits {}", pair(a, b)),
-                self.initial_factor,
+                s0,
             ));
         }
         for (key, gain) in [
@@ -639,12 +670,38 @@ impl AdaptiveParams {
                 self.kinetic_energy_factor,
             ));
         }
-        if let Some(t) = self.update_period_s
-            && !(t > 0.0 && t.is_finite())
-        {
-            return Err(ParamError::new("update_period_s", "must be positive", t));
+        for (key, value) in [
+            ("update_period_s", self.update_period_s),
+            ("window_s", self.window_s),
+        ] {
+            if let Some(t) = value
+                && !(t > 0.0 && t.is_finite())
+            {
+                return Err(ParamError::new(key, "must be positive", t));
+            }
         }
-        Ok(())
+        let needs = |key: &str, laws: &str| {
+            ParamError::new(
+                key,
+                format!("is needed by law = {laws} (and only there)"),
+                "–",
+            )
+        };
+        match self.law {
+            AdaptationLaw::Feedback if self.update_period_s.is_some() => {
+                Err(needs("update_period_s", "\"periodic\" or \"window\""))
+            }
+            AdaptationLaw::Periodic | AdaptationLaw::Window if self.update_period_s.is_none() => {
+                Err(needs("update_period_s", "\"periodic\" or \"window\""))
+            }
+            AdaptationLaw::Window if self.window_s.is_none() => {
+                Err(needs("window_s", "\"window\""))
+            }
+            AdaptationLaw::Feedback | AdaptationLaw::Periodic if self.window_s.is_some() => {
+                Err(needs("window_s", "\"window\""))
+            }
+            _ => Ok(()),
+        }
     }
 }
 
@@ -654,6 +711,149 @@ pub struct AdaptiveEcms {
     pub name: String,
     /// Parameters.
     pub params: AdaptiveParams,
+}
+
+impl AdaptiveEcms {
+    /// s₀: the preset's, else the vehicle's derived factor (within the limits).
+    fn initial_factor(&self, problem: &Problem) -> Result<f64, StrategyError> {
+        let [s_min, s_max] = self.params.factor_limits;
+        match self.params.initial_factor {
+            Some(s0) => Ok(s0),
+            None => Ok(calibration::derive(&problem.vehicle)
+                .ok_or_else(|| {
+                    StrategyError::NotApplicable(format!(
+                        "vehicle `{}`: no equivalence factor can be derived (set initial_factor)",
+                        problem.vehicle.name
+                    ))
+                })?
+                .equivalence_factor
+                .clamp(s_min, s_max)),
+        }
+    }
+}
+
+/// The state of an adaptation law between steps.
+struct Adaptation {
+    s: f64,
+    s_prev: f64,
+    base: f64,
+    integral: f64,
+    since_update: f64,
+}
+
+impl Adaptation {
+    /// s for step k from the SOC error `error` (measured SOC `history` so far).
+    fn update(
+        &mut self,
+        problem: &Problem,
+        p: &AdaptiveParams,
+        k: usize,
+        error: f64,
+        history: &[f64],
+        evaluations: &mut u64,
+    ) {
+        let [s_min, s_max] = p.factor_limits;
+        let dt = problem.table.dt_s[k];
+        let period = p.update_period_s.unwrap_or(f64::INFINITY);
+        self.since_update += dt;
+        let due = self.since_update >= period;
+        if due {
+            self.since_update -= period;
+        }
+        match p.law {
+            AdaptationLaw::Feedback => {
+                self.integral += error * dt;
+                self.s =
+                    (self.base + p.proportional_gain * error + p.integral_gain * self.integral)
+                        .clamp(s_min, s_max);
+            }
+            AdaptationLaw::Periodic if due => {
+                let next = (0.5 * (self.s + self.s_prev) + p.proportional_gain * error)
+                    .clamp(s_min, s_max);
+                self.s_prev = self.s;
+                self.s = next;
+            }
+            AdaptationLaw::Window => {
+                if due {
+                    let w = p.window_s.unwrap_or(0.0);
+                    let mut from = k;
+                    let mut span = 0.0;
+                    while from > 0 && span + problem.table.dt_s[from - 1] <= w {
+                        from -= 1;
+                        span += problem.table.dt_s[from];
+                    }
+                    if from < k {
+                        let (lo, hi) =
+                            sustaining_range(problem, p, from, k, history[from], evaluations);
+                        self.base = 0.5 * (lo + hi);
+                    }
+                }
+                self.s = (self.base + p.proportional_gain * error).clamp(s_min, s_max);
+            }
+            AdaptationLaw::Periodic => {}
+        }
+    }
+}
+
+/// SOC change of the window that counts as charge-sustaining (the SOC
+/// reference's kinetic-energy shift taken out).
+const WINDOW_TOLERANCE: f64 = 1e-3;
+
+/// The range [s_a, s_b] of factors with which ECMS, replayed on the embedded
+/// model over steps from..to from the SOC measured at `from`, ends the window
+/// charge-sustaining within [`WINDOW_TOLERANCE`] (relative to the SOC
+/// reference); the end SOC rises with s, so each bound is a bisection. Where
+/// every factor charges (discharges), the range is the lower (upper) limit.
+fn sustaining_range(
+    problem: &Problem,
+    p: &AdaptiveParams,
+    from: usize,
+    to: usize,
+    soc_from: f64,
+    evaluations: &mut u64,
+) -> (f64, f64) {
+    let ke = p.kinetic_energy_factor;
+    let end_reference = if to < problem.table.n_steps {
+        problem.soc_reference(to, ke)
+    } else {
+        problem.soc_target
+    };
+    // The window's SOC gain over its reference; a control missing (the SOC
+    // window hit) counts as the direction that hit it.
+    let mut gain = |s: f64| -> f64 {
+        let mut soc = soc_from;
+        for k in from..to {
+            match best_control(problem, k, soc, s, s, evaluations) {
+                Some(c) => soc = c.soc_next,
+                None => return if soc < problem.soc_target { -1.0 } else { 1.0 },
+            }
+        }
+        soc - end_reference
+    };
+    let [s_min, s_max] = p.factor_limits;
+    let mut bound = |target: f64, above: bool| -> f64 {
+        // The least s whose gain exceeds `target` (above) or reaches it.
+        let (mut lo, mut hi) = (s_min, s_max);
+        if gain(lo) > target {
+            return lo;
+        }
+        if gain(hi) <= target {
+            return hi;
+        }
+        for _ in 0..10 {
+            let mid = 0.5 * (lo + hi);
+            let g = gain(mid);
+            if g > target || (!above && g >= target) {
+                hi = mid;
+            } else {
+                lo = mid;
+            }
+        }
+        0.5 * (lo + hi)
+    };
+    let s_a = bound(-WINDOW_TOLERANCE, false);
+    let s_b = bound(WINDOW_TOLERANCE, true);
+    (s_a.min(s_b), s_a.max(s_b))
 }
 
 impl Strategy for AdaptiveEcms {
@@ -668,48 +868,36 @@ impl Strategy for AdaptiveEcms {
     fn plan(&self, problem: &Problem, _observer: &mut dyn Observer) -> Result<Plan, StrategyError> {
         problem.require_battery("A-ECMS")?;
         let p = &self.params;
-        let [s_min, s_max] = p.factor_limits;
-        let (mut s, mut s_prev) = (p.initial_factor, p.initial_factor);
-        let mut integral = 0.0;
-        let mut soc = problem.soc_initial;
-        let mut since_update = 0.0;
+        let s0 = self.initial_factor(problem)?;
+        let mut law = Adaptation {
+            s: s0,
+            s_prev: s0,
+            base: s0,
+            integral: 0.0,
+            since_update: 0.0,
+        };
+        let mut measured = MeasuredSoc::new(problem);
+        let mut history = Vec::with_capacity(problem.table.n_steps);
         let mut evaluations = 0u64;
         let mut controls = Vec::with_capacity(problem.table.n_steps);
         for k in 0..problem.table.n_steps {
+            let soc = measured.soc();
+            history.push(soc);
             let error = problem.soc_reference(k, p.kinetic_energy_factor) - soc;
-            let dt = problem.table.dt_s[k];
-            match p.update_period_s {
-                None => {
-                    integral += error * dt;
-                    s = (p.initial_factor
-                        + p.proportional_gain * error
-                        + p.integral_gain * integral)
-                        .clamp(s_min, s_max);
-                }
-                Some(period) => {
-                    since_update += dt;
-                    if since_update >= period {
-                        since_update -= period;
-                        let next =
-                            (0.5 * (s + s_prev) + p.proportional_gain * error).clamp(s_min, s_max);
-                        s_prev = s;
-                        s = next;
-                    }
-                }
-            }
-            let (u, next) = best_control(problem, k, soc, s, s, &mut evaluations).ok_or(
+            law.update(problem, p, k, error, &history, &mut evaluations);
+            let c = best_control(problem, k, soc, law.s, law.s, &mut evaluations).ok_or(
                 StrategyError::NoControl {
                     step: k,
                     time_s: problem.demands[k].time_s,
                     soc,
                 },
             )?;
-            controls.push(u);
-            soc = next;
+            controls.push(c.control);
+            measured.advance(k, c.battery_power_w, c.soc_next);
         }
         Ok(Plan {
             controls,
-            equivalence_factor: Some(s),
+            equivalence_factor: Some(law.s),
             costate0: None,
             iterations: None,
             evaluations,

@@ -7,6 +7,8 @@
 //! the plan through the plant, so every figure a strategy reports is measured
 //! the same way ([`RunResult`]).
 
+pub mod calibration;
+pub mod causal;
 pub mod convex;
 pub mod dp;
 pub mod ecms;
@@ -15,6 +17,7 @@ pub mod ool;
 pub mod plant;
 pub mod pmp;
 pub mod preset;
+pub mod thermostat;
 
 use std::time::Instant;
 

@@ -15,7 +15,8 @@
 
 use serde::Serialize;
 
-use super::{Observer, Plan, Problem, Strategy, StrategyError};
+use super::causal::MeasuredSoc;
+use super::{Candidate, Observer, Plan, Problem, Strategy, StrategyError};
 use crate::param::ParamError;
 
 /// Parameters of the OOL rule.
@@ -100,10 +101,11 @@ impl Strategy for OolRule {
         problem.require_battery("the OOL rule")?;
         let p = &self.params;
         let t = &problem.table;
-        let mut soc = problem.soc_initial;
+        let mut measured = MeasuredSoc::new(problem);
         let mut evaluations = 0u64;
         let mut controls = Vec::with_capacity(t.n_steps);
         for (k, d) in problem.demands.iter().enumerate() {
+            let soc = measured.soc();
             let reference = problem.soc_reference(k, p.kinetic_energy_factor);
             // Engine on above the power threshold unless the SOC is a band above the
             // reference (electric first, the engine only if it must); on below the
@@ -115,9 +117,9 @@ impl Strategy for OolRule {
             let p_chg = (p.charge_gain_kw * (reference - soc))
                 .clamp(-p.max_charge_power_kw, p.max_charge_power_kw)
                 * 1e3;
-            let pick = |engine: bool, evaluations: &mut u64| -> Option<(usize, f64)> {
+            let pick = |engine: bool, evaluations: &mut u64| -> Option<Candidate> {
                 *evaluations += t.entries(k);
-                let mut best: Option<((f64, f64), usize, f64)> = None;
+                let mut best: Option<((f64, f64), Candidate)> = None;
                 for c in problem.candidates(k, soc) {
                     if problem.powertrain.describe(d, c.control).engine_on != engine {
                         continue;
@@ -129,20 +131,20 @@ impl Strategy for OolRule {
                         (pb, fuel)
                     };
                     if best.is_none_or(|b| key < b.0) {
-                        best = Some((key, c.control, c.soc_next));
+                        best = Some((key, c));
                     }
                 }
-                best.map(|b| (b.1, b.2))
+                best.map(|b| b.1)
             };
-            let (u, next) = pick(want_engine, &mut evaluations)
+            let c = pick(want_engine, &mut evaluations)
                 .or_else(|| pick(!want_engine, &mut evaluations))
                 .ok_or(StrategyError::NoControl {
                     step: k,
                     time_s: d.time_s,
                     soc,
                 })?;
-            controls.push(u);
-            soc = next;
+            controls.push(c.control);
+            measured.advance(k, c.battery_power_w, c.soc_next);
         }
         Ok(Plan {
             controls,

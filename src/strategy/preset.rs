@@ -10,18 +10,32 @@ use super::dp::{Dp, DpParams};
 use super::ecms::{AdaptiveEcms, AdaptiveParams, Ecms, EcmsParams};
 use super::ool::{OolParams, OolRule};
 use super::pmp::{Pmp, PmpParams};
+use super::thermostat::{Thermostat, ThermostatParams};
 use crate::param::ParamError;
 use crate::source::{Source, locate_toml_error, set_dotted};
 
 /// The presets embedded in the binary.
-pub const PRESET_NAMES: [&str; 6] = ["ool", "ecms", "aecms", "pmp", "dp", "convex"];
+pub const PRESET_NAMES: [&str; 9] = [
+    "ool",
+    "thermostat",
+    "ecms",
+    "aecms",
+    "aecms_periodic",
+    "aecms_window",
+    "pmp",
+    "dp",
+    "convex",
+];
 
 /// The TOML text of a preset.
 pub fn preset_toml(name: &str) -> Option<&'static str> {
     Some(match name {
         "ool" => include_str!("../../strategies/ool.toml"),
+        "thermostat" => include_str!("../../strategies/thermostat.toml"),
         "ecms" => include_str!("../../strategies/ecms.toml"),
         "aecms" => include_str!("../../strategies/aecms.toml"),
+        "aecms_periodic" => include_str!("../../strategies/aecms_periodic.toml"),
+        "aecms_window" => include_str!("../../strategies/aecms_window.toml"),
         "pmp" => include_str!("../../strategies/pmp.toml"),
         "dp" => include_str!("../../strategies/dp.toml"),
         "convex" => include_str!("../../strategies/convex.toml"),
@@ -93,6 +107,7 @@ pub enum PresetError {
 #[serde(deny_unknown_fields, rename_all = "snake_case")]
 enum Kind {
     Ool,
+    Thermostat,
     Ecms,
     Aecms,
     Pmp,
@@ -106,6 +121,7 @@ struct PresetFile {
     name: String,
     kind: Kind,
     ool: Option<OolParams>,
+    thermostat: Option<ThermostatParams>,
     ecms: Option<EcmsParams>,
     aecms: Option<AdaptiveParams>,
     pmp: Option<PmpParams>,
@@ -247,6 +263,7 @@ pub fn parse(source: Source, text: &str) -> Result<Box<dyn Strategy>, PresetErro
     };
     let sections = [
         f.ool.is_some(),
+        f.thermostat.is_some(),
         f.ecms.is_some(),
         f.aecms.is_some(),
         f.pmp.is_some(),
@@ -267,6 +284,11 @@ pub fn parse(source: Source, text: &str) -> Result<Box<dyn Strategy>, PresetErro
             let params: OolParams = section(f.ool, "ool", &source)?;
             params.validate().map_err(|m| invalid("ool", m))?;
             Box::new(OolRule { name, params })
+        }
+        Kind::Thermostat => {
+            let params: ThermostatParams = section(f.thermostat, "thermostat", &source)?;
+            params.validate().map_err(|m| invalid("thermostat", m))?;
+            Box::new(Thermostat { name, params })
         }
         Kind::Ecms => {
             let params: EcmsParams = section(f.ecms, "ecms", &source)?;

@@ -1,0 +1,58 @@
+//! What a causal controller knows: the cycle up to now and the battery's SOC
+//! as the car measures it.
+//!
+//! A controller in a car reads the pack's SOC from its battery management
+//! system; it does not integrate its own model. So the causal strategies
+//! (A-ECMS, the rules) choose each control with the embedded zero-RC step at
+//! the *measured* SOC — the plant's n-RC state (2.34)–(2.35), stepped with the
+//! power of the control just chosen — and the plant replay then ends where the
+//! controller steered it, not off by the plant's RC dynamics.
+
+use super::Problem;
+use crate::components::battery::RcState;
+
+/// The pack's SOC as the plant's battery model carries it, one step behind
+/// the controller's decisions.
+pub(crate) struct MeasuredSoc<'a> {
+    problem: &'a Problem,
+    state: Option<RcState>,
+    soc: f64,
+}
+
+impl<'a> MeasuredSoc<'a> {
+    /// A rested pack at the problem's initial SOC.
+    pub fn new(problem: &'a Problem) -> Self {
+        let soc = problem.soc_initial;
+        Self {
+            problem,
+            state: problem.battery().map(|b| b.pack.rested(soc)),
+            soc,
+        }
+    }
+
+    /// The SOC now.
+    pub fn soc(&self) -> f64 {
+        self.soc
+    }
+
+    /// Steps the pack over step k with the chosen control's terminal power
+    /// `battery_power_w`. Where the plant model cannot take that power (the
+    /// replay will report it), the embedded step's `soc_next` stands in.
+    pub fn advance(&mut self, k: usize, battery_power_w: f64, soc_next: f64) {
+        let (Some(b), Some(state)) = (self.problem.battery(), self.state.as_mut()) else {
+            self.soc = soc_next;
+            return;
+        };
+        let dt = self.problem.table.dt_s[k];
+        match b.pack.step_rc_reporting(state, battery_power_w, dt) {
+            Ok((next, _, _)) => {
+                *state = next;
+                self.soc = state.soc;
+            }
+            Err(_) => {
+                *state = b.pack.rested(soc_next);
+                self.soc = soc_next;
+            }
+        }
+    }
+}

@@ -1,0 +1,174 @@
+//! The thermostat / power-follower rule with hysteresis (Onori, Serrao,
+//! Rizzoni 2016, ch. 3): what production hybrids run.
+//!
+//! The engine starts when the wheel power exceeds P_on or the SOC falls a
+//! band δ below the reference; it stops when the wheel power falls below
+//! P_off = r·P_on with the SOC at or above the reference, or when the SOC
+//! rises δ above it. The gap between the start and stop conditions is the
+//! hysteresis that keeps the engine from chattering. While it runs, it covers
+//! the demand plus a charging power P_chg = P_on·(SOC_r − SOC)/δ, limited to
+//! ±P_on — at light load the engine still runs near P_on, where it is
+//! efficient, and the SOC returns to the reference; of the engine-on
+//! controls the one whose battery power is nearest −P_chg is chosen (the
+//! power split and series controls lie on the engine's or generator set's
+//! optimal line). Off, the drive is electric and braking regenerates.
+//! P_on and δ are derived from the vehicle ([`calibration::derive`]): P_on
+//! where the engine's efficiency beats the electric drive priced at s₀, δ the
+//! SOC one city launch's kinetic energy is worth. SOC_r is the reference that
+//! leaves room for the kinetic energy braking will regenerate
+//! ([`Problem::soc_reference`]). The SOC is the measured one
+//! ([`causal`](super::causal)).
+
+use serde::Serialize;
+
+use super::calibration;
+use super::causal::MeasuredSoc;
+use super::{Candidate, Observer, Plan, Problem, Strategy, StrategyError};
+use crate::param::ParamError;
+
+/// Parameters of the thermostat rule.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ThermostatParams {
+    /// P_on \[kW\]; `None`: derived from the vehicle.
+    #[serde(default)]
+    pub engine_on_power_kw: Option<f64>,
+    /// r = P_off/P_on, the power hysteresis.
+    pub engine_off_ratio: f64,
+    /// δ; `None`: derived from the vehicle.
+    #[serde(default)]
+    pub soc_band: Option<f64>,
+    /// Share of the kinetic energy the SOC reference leaves room for.
+    #[serde(default)]
+    pub kinetic_energy_factor: f64,
+}
+
+impl ThermostatParams {
+    /// Checks the parameters.
+    pub fn validate(&self) -> Result<(), ParamError> {
+        if let Some(p) = self.engine_on_power_kw
+            && !(p > 0.0 && p.is_finite())
+        {
+            return Err(ParamError::new("engine_on_power_kw", "must be positive", p));
+        }
+        if !(self.engine_off_ratio >= 0.0 && self.engine_off_ratio <= 1.0) {
+            return Err(ParamError::new(
+                "engine_off_ratio",
+                "must be in [0, 1]",
+                self.engine_off_ratio,
+            ));
+        }
+        if let Some(d) = self.soc_band
+            && !(d > 0.0 && d < 0.5)
+        {
+            return Err(ParamError::new("soc_band", "must be in (0, 0.5)", d));
+        }
+        if !(0.0..=1.0).contains(&self.kinetic_energy_factor) {
+            return Err(ParamError::new(
+                "kinetic_energy_factor",
+                "must be in [0, 1]",
+                self.kinetic_energy_factor,
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// The thermostat rule.
+pub struct Thermostat {
+    /// Preset name.
+    pub name: String,
+    /// Parameters.
+    pub params: ThermostatParams,
+}
+
+impl Thermostat {
+    /// P_on \[W\] and δ for `problem`'s vehicle: the preset's, else derived.
+    fn thresholds(&self, problem: &Problem) -> Result<(f64, f64), StrategyError> {
+        let p = &self.params;
+        let derived = calibration::derive(&problem.vehicle);
+        let missing = || {
+            StrategyError::NotApplicable(format!(
+                "vehicle `{}`: no thermostat thresholds can be derived (set engine_on_power_kw and soc_band)",
+                problem.vehicle.name
+            ))
+        };
+        let p_on = match p.engine_on_power_kw {
+            Some(kw) => kw * 1e3,
+            None => derived.ok_or_else(missing)?.engine_on_power_w,
+        };
+        let band = match p.soc_band {
+            Some(d) => d,
+            None => derived.ok_or_else(missing)?.soc_band,
+        };
+        Ok((p_on, band))
+    }
+}
+
+impl Strategy for Thermostat {
+    fn is_causal(&self) -> bool {
+        true
+    }
+
+    fn name(&self) -> &str {
+        &self.name
+    }
+
+    fn plan(&self, problem: &Problem, _observer: &mut dyn Observer) -> Result<Plan, StrategyError> {
+        problem.require_battery("the thermostat rule")?;
+        let (p_on, band) = self.thresholds(problem)?;
+        let p_off = self.params.engine_off_ratio * p_on;
+        let mut measured = MeasuredSoc::new(problem);
+        let mut engine_on = false;
+        let mut evaluations = 0u64;
+        let mut controls = Vec::with_capacity(problem.table.n_steps);
+        for (k, d) in problem.demands.iter().enumerate() {
+            let soc = measured.soc();
+            let reference = problem.soc_reference(k, self.params.kinetic_energy_factor);
+            let wheel = d.wheel_power_w();
+            engine_on = if engine_on {
+                !((wheel < p_off && soc >= reference) || soc > reference + band)
+            } else {
+                (wheel > p_on && soc <= reference + band) || soc < reference - band
+            };
+            let p_chg = p_on * ((reference - soc) / band).clamp(-1.0, 1.0);
+            evaluations += problem.table.entries(k);
+            let pick = |engine: bool| -> Option<Candidate> {
+                let mut best: Option<((f64, f64), Candidate)> = None;
+                for c in problem.candidates(k, soc) {
+                    if problem.powertrain.describe(d, c.control).engine_on != engine {
+                        continue;
+                    }
+                    let key = if engine {
+                        ((c.battery_power_w + p_chg).abs(), c.fuel_g_per_s)
+                    } else {
+                        (c.battery_power_w, c.fuel_g_per_s)
+                    };
+                    if best.is_none_or(|b| key < b.0) {
+                        best = Some((key, c));
+                    }
+                }
+                best.map(|b| b.1)
+            };
+            let c =
+                pick(engine_on)
+                    .or_else(|| pick(!engine_on))
+                    .ok_or(StrategyError::NoControl {
+                        step: k,
+                        time_s: d.time_s,
+                        soc,
+                    })?;
+            engine_on = problem.powertrain.describe(d, c.control).engine_on;
+            controls.push(c.control);
+            measured.advance(k, c.battery_power_w, c.soc_next);
+        }
+        Ok(Plan {
+            controls,
+            equivalence_factor: None,
+            costate0: None,
+            iterations: None,
+            evaluations,
+            convex: None,
+        })
+    }
+}
