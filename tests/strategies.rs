@@ -157,6 +157,26 @@ fn bad_strategy_presets_are_rejected_clearly() {
             "engine_start_g",
         ),
         ("name = \"x\"\nkind = \"pmp\"\n", "[pmp]"),
+        (
+            "name = \"x\"\nkind = \"aecms\"\n[aecms]\nlaw = \"window\"\nupdate_period_s = 30.0\nproportional_gain = 1.0\nfactor_limits = [1.0, 6.0]\n",
+            "line 3, key `aecms.window_s`",
+        ),
+        (
+            "name = \"x\"\nkind = \"aecms\"\n[aecms]\nupdate_period_s = 30.0\nproportional_gain = 1.0\nfactor_limits = [1.0, 6.0]\n",
+            "line 4, key `aecms.update_period_s`",
+        ),
+        (
+            "name = \"x\"\nkind = \"aecms\"\n[aecms]\nlaw = \"weekly\"\nproportional_gain = 1.0\nfactor_limits = [1.0, 6.0]\n",
+            "law",
+        ),
+        (
+            "name = \"x\"\nkind = \"thermostat\"\n[thermostat]\nengine_off_ratio = 1.5\n",
+            "line 4, key `thermostat.engine_off_ratio`",
+        ),
+        (
+            "name = \"x\"\nkind = \"thermostat\"\n[thermostat]\nengine_off_ratio = 0.5\nsoc_band = 0.0\n",
+            "line 5, key `thermostat.soc_band`",
+        ),
     ];
     for (text, expect) in cases {
         let e = strategy::preset::parse(Source::Text("s.toml".into()), text)

@@ -680,28 +680,32 @@ impl AdaptiveParams {
                 return Err(ParamError::new(key, "must be positive", t));
             }
         }
-        let needs = |key: &str, laws: &str| {
-            ParamError::new(
-                key,
-                format!("is needed by law = {laws} (and only there)"),
-                "–",
-            )
-        };
-        match self.law {
-            AdaptationLaw::Feedback if self.update_period_s.is_some() => {
-                Err(needs("update_period_s", "\"periodic\" or \"window\""))
+        let periodic = matches!(self.law, AdaptationLaw::Periodic | AdaptationLaw::Window);
+        let window = self.law == AdaptationLaw::Window;
+        for (key, value, wanted, laws) in [
+            (
+                "update_period_s",
+                self.update_period_s,
+                periodic,
+                "\"periodic\" or \"window\"",
+            ),
+            ("window_s", self.window_s, window, "\"window\""),
+        ] {
+            match (value, wanted) {
+                (None, true) => {
+                    return Err(ParamError::new(
+                        key,
+                        format!("must be given with law = {laws}"),
+                        "nothing",
+                    ));
+                }
+                (Some(v), false) => {
+                    return Err(ParamError::new(key, format!("is only for law = {laws}"), v));
+                }
+                _ => {}
             }
-            AdaptationLaw::Periodic | AdaptationLaw::Window if self.update_period_s.is_none() => {
-                Err(needs("update_period_s", "\"periodic\" or \"window\""))
-            }
-            AdaptationLaw::Window if self.window_s.is_none() => {
-                Err(needs("window_s", "\"window\""))
-            }
-            AdaptationLaw::Feedback | AdaptationLaw::Periodic if self.window_s.is_some() => {
-                Err(needs("window_s", "\"window\""))
-            }
-            _ => Ok(()),
         }
+        Ok(())
     }
 }
 
@@ -812,48 +816,64 @@ fn sustaining_range(
     soc_from: f64,
     evaluations: &mut u64,
 ) -> (f64, f64) {
+    let [s_min, s_max] = p.factor_limits;
+    let mut gain = |s: f64| window_gain(problem, p, (from, to), soc_from, s, evaluations);
+    // The bracket (fails, passes) of the least s whose gain passes; an end of
+    // the limits where none or all pass.
+    let mut bracket = |passes: &dyn Fn(f64) -> bool| -> (f64, f64) {
+        if passes(gain(s_min)) {
+            return (s_min, s_min);
+        }
+        if !passes(gain(s_max)) {
+            return (s_max, s_max);
+        }
+        let (mut lo, mut hi) = (s_min, s_max);
+        for _ in 0..WINDOW_BISECTIONS {
+            let mid = 0.5 * (lo + hi);
+            if passes(gain(mid)) {
+                hi = mid;
+            } else {
+                lo = mid;
+            }
+        }
+        (lo, hi)
+    };
+    // s_a: the least s that ends no lower than the tolerance below the
+    // reference; s_b: the most that ends no higher than the tolerance above.
+    let s_a = bracket(&|g| g >= -WINDOW_TOLERANCE).1;
+    let s_b = bracket(&|g| g > WINDOW_TOLERANCE).0;
+    (s_a.min(s_b), s_a.max(s_b))
+}
+
+/// Bisections per bound of [`sustaining_range`] (a bracket of 5/2¹⁰ on [1, 6]).
+const WINDOW_BISECTIONS: usize = 10;
+
+/// The SOC over its reference at the end of the window `from..to` less at
+/// its start (the SOC measured then is `soc_from`), ECMS at factor s on the
+/// embedded model; where no control is left (the SOC window hit), ±1 in the
+/// direction that hit it.
+fn window_gain(
+    problem: &Problem,
+    p: &AdaptiveParams,
+    (from, to): (usize, usize),
+    soc_from: f64,
+    s: f64,
+    evaluations: &mut u64,
+) -> f64 {
     let ke = p.kinetic_energy_factor;
     let end_reference = if to < problem.table.n_steps {
         problem.soc_reference(to, ke)
     } else {
         problem.soc_target
     };
-    // The window's SOC gain over its reference; a control missing (the SOC
-    // window hit) counts as the direction that hit it.
-    let mut gain = |s: f64| -> f64 {
-        let mut soc = soc_from;
-        for k in from..to {
-            match best_control(problem, k, soc, s, s, evaluations) {
-                Some(c) => soc = c.soc_next,
-                None => return if soc < problem.soc_target { -1.0 } else { 1.0 },
-            }
+    let mut soc = soc_from;
+    for k in from..to {
+        match best_control(problem, k, soc, s, s, evaluations) {
+            Some(c) => soc = c.soc_next,
+            None => return if soc < problem.soc_target { -1.0 } else { 1.0 },
         }
-        soc - end_reference
-    };
-    let [s_min, s_max] = p.factor_limits;
-    let mut bound = |target: f64, above: bool| -> f64 {
-        // The least s whose gain exceeds `target` (above) or reaches it.
-        let (mut lo, mut hi) = (s_min, s_max);
-        if gain(lo) > target {
-            return lo;
-        }
-        if gain(hi) <= target {
-            return hi;
-        }
-        for _ in 0..10 {
-            let mid = 0.5 * (lo + hi);
-            let g = gain(mid);
-            if g > target || (!above && g >= target) {
-                hi = mid;
-            } else {
-                lo = mid;
-            }
-        }
-        0.5 * (lo + hi)
-    };
-    let s_a = bound(-WINDOW_TOLERANCE, false);
-    let s_b = bound(WINDOW_TOLERANCE, true);
-    (s_a.min(s_b), s_a.max(s_b))
+    }
+    soc - end_reference
 }
 
 impl Strategy for AdaptiveEcms {
@@ -903,5 +923,53 @@ impl Strategy for AdaptiveEcms {
             evaluations,
             convex: None,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::cycle::DriveCycle;
+    use crate::strategy::ProblemOptions;
+    use crate::vehicle::Vehicle;
+
+    /// The window law's range brackets the factors that bring the window back
+    /// to its reference: its ends and middle do, a bisection step outside
+    /// them does not.
+    #[test]
+    fn the_window_range_brackets_the_sustaining_factors() {
+        let problem = Problem::new(
+            Vehicle::preset("p2").unwrap(),
+            DriveCycle::builtin("jn1015").unwrap(),
+            ProblemOptions::default(),
+        )
+        .unwrap();
+        let p: AdaptiveParams = toml::from_str(
+            "law = \"window\"\nupdate_period_s = 30.0\nwindow_s = 300.0\nproportional_gain = 0.0\nfactor_limits = [1.0, 6.0]\nkinetic_energy_factor = 0.5\n",
+        )
+        .unwrap();
+        let mut ev = 0;
+        let n = problem.table.n_steps;
+        for (from, to) in [(0, n), (100, 400), (300, 600)] {
+            let soc = problem.soc_initial;
+            let (lo, hi) = sustaining_range(&problem, &p, from, to, soc, &mut ev);
+            let mut g = |s: f64| window_gain(&problem, &p, (from, to), soc, s, &mut ev);
+            let step = 5.0 / 1024.0 * 1.01;
+            if lo < hi {
+                for s in [lo, 0.5 * (lo + hi), hi] {
+                    assert!(
+                        g(s).abs() <= WINDOW_TOLERANCE,
+                        "{from}..{to}: s = {s}: {}",
+                        g(s)
+                    );
+                }
+            }
+            if lo - step > 1.0 {
+                assert!(g(lo - step) < -WINDOW_TOLERANCE, "{from}..{to}");
+            }
+            if hi + step < 6.0 {
+                assert!(g(hi + step) > WINDOW_TOLERANCE, "{from}..{to}");
+            }
+        }
     }
 }
