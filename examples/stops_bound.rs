@@ -5,8 +5,9 @@
 //! into micro-trips (each from the end of a standstill to the end of the next
 //! one); with the SOC pinned at the stops, the best plan is DP on each trip
 //! from the target back to it within the tolerance, and their corrected fuels
-//! add up. `cargo run --release --example stops_bound -- [TOLERANCE]`
-//! (default 0.003).
+//! add up. `cargo run --release --example stops_bound -- [TOLERANCE]
+//! [STRATEGY]` (default 0.003 and `dp`; with `ecms` the factor each trip
+//! needs is listed too).
 
 use hevopt::cycle::{BUILTIN_NAMES, DriveCycle};
 use hevopt::strategy::{self, Problem, ProblemOptions, Silent, Strategy, preset};
@@ -19,10 +20,14 @@ fn micro_trips(cycle: &DriveCycle) -> Result<Vec<DriveCycle>, Error> {
     let (t, v) = (cycle.time_s(), cycle.speed_mps());
     let last = t.len() - 1;
     let mut cuts = vec![0];
+    let mut moved = false;
     for i in 1..last {
-        // The last sample of a standstill that motion follows.
-        if v[i] == 0.0 && v[i + 1] > 0.0 && i > cuts[cuts.len() - 1] + 1 {
+        moved |= v[i] > 0.0;
+        // The last sample of a standstill that motion follows, once the trip
+        // before it has moved (a leading idle belongs to the first trip).
+        if moved && v[i] == 0.0 && v[i + 1] > 0.0 {
             cuts.push(i);
+            moved = false;
         }
     }
     cuts.push(last);
@@ -35,23 +40,25 @@ fn micro_trips(cycle: &DriveCycle) -> Result<Vec<DriveCycle>, Error> {
     Ok(trips)
 }
 
-/// DP's SOC-corrected fuel \[g\] on `cycle` from the middle of the window back
-/// to it within `tolerance`.
-fn dp_fuel(
+/// The SOC-corrected fuel \[g\] of `strategy` on `cycle` from the middle of
+/// the window back to it within `tolerance`, and its equivalence factor if
+/// it has one.
+fn corrected_fuel(
     vehicle: &Vehicle,
     cycle: DriveCycle,
     tolerance: f64,
-    dp: &dyn Strategy,
-) -> Result<f64, Error> {
+    strategy: &dyn Strategy,
+) -> Result<(f64, Option<f64>), Error> {
     let options = ProblemOptions {
         soc_tolerance: tolerance,
         ..ProblemOptions::default()
     };
     let problem = Problem::new(vehicle.clone(), cycle, options)?;
-    Ok(strategy::run(&problem, dp, &mut Silent)?
-        .replay
-        .totals
-        .corrected_fuel_g)
+    let run = strategy::run(&problem, strategy, &mut Silent)?;
+    Ok((
+        run.replay.totals.corrected_fuel_g,
+        run.plan.equivalence_factor,
+    ))
 }
 
 fn main() -> Result<(), Error> {
@@ -59,28 +66,34 @@ fn main() -> Result<(), Error> {
         Some(x) => x.parse()?,
         None => 0.003,
     };
-    let dp = preset::load("dp")?;
+    let name = std::env::args().nth(2).unwrap_or_else(|| "dp".into());
+    let chosen = preset::load(&name)?;
     println!(
-        "| vehicle | cycle | trips | DP [g] | within {tolerance} at every stop [g] | above DP [%] |"
+        "| vehicle | cycle | trips | {name} [g] | within {tolerance} at every stop [g] | above [%] | factor per trip |"
     );
-    println!("|---|---|---:|---:|---:|---:|");
-    for name in ["p2", "series", "prius"] {
-        let vehicle = Vehicle::preset(name)?;
+    println!("|---|---|---:|---:|---:|---:|---|");
+    for vehicle_name in ["p2", "series", "prius"] {
+        let vehicle = Vehicle::preset(vehicle_name)?;
         for cycle_name in BUILTIN_NAMES {
             let cycle = DriveCycle::builtin(cycle_name)?;
             // A cycle the vehicle cannot follow has no optimum to compare with.
-            let Ok(whole) = dp_fuel(&vehicle, cycle.clone(), 0.001, dp.as_ref()) else {
+            let Ok((whole, _)) = corrected_fuel(&vehicle, cycle.clone(), 0.001, chosen.as_ref())
+            else {
                 continue;
             };
             let trips = micro_trips(&cycle)?;
-            let mut pinned = 0.0;
+            let (mut pinned, mut factors) = (0.0, Vec::new());
             for trip in &trips {
-                pinned += dp_fuel(&vehicle, trip.clone(), tolerance, dp.as_ref())?;
+                let (fuel, factor) =
+                    corrected_fuel(&vehicle, trip.clone(), tolerance, chosen.as_ref())?;
+                pinned += fuel;
+                factors.extend(factor.map(|f| format!("{f:.2}")));
             }
             println!(
-                "| {name} | {cycle_name} | {} | {whole:.1} | {pinned:.1} | {:+.2} |",
+                "| {vehicle_name} | {cycle_name} | {} | {whole:.1} | {pinned:.1} | {:+.2} | {} |",
                 trips.len(),
-                (pinned / whole - 1.0) * 100.0
+                (pinned / whole - 1.0) * 100.0,
+                factors.join(" ")
             );
         }
     }
