@@ -8,7 +8,7 @@
 //! power of the control just chosen — and the plant replay then ends where the
 //! controller steered it, not off by the plant's RC dynamics.
 
-use super::Problem;
+use super::{Candidate, Problem};
 use crate::components::battery::RcState;
 
 /// The pack's SOC as the plant's battery model carries it, one step behind
@@ -55,4 +55,33 @@ impl<'a> MeasuredSoc<'a> {
             }
         }
     }
+}
+
+/// A rule's control at step k from `soc` with the engine on or off as
+/// `engine` says: on, the one whose battery power is nearest −`p_chg_w` (the
+/// demand plus the charging power), off, the least battery power; ties by
+/// fuel. `None` if no control of that state is feasible.
+pub(crate) fn rule_choice(
+    problem: &Problem,
+    k: usize,
+    soc: f64,
+    engine: bool,
+    p_chg_w: f64,
+) -> Option<Candidate> {
+    let d = &problem.demands[k];
+    let mut best: Option<((f64, f64), Candidate)> = None;
+    for c in problem.candidates(k, soc) {
+        if problem.powertrain.describe(d, c.control).engine_on != engine {
+            continue;
+        }
+        let key = if engine {
+            ((c.battery_power_w + p_chg_w).abs(), c.fuel_g_per_s)
+        } else {
+            (c.battery_power_w, c.fuel_g_per_s)
+        };
+        if best.is_none_or(|b| key < b.0) {
+            best = Some((key, c));
+        }
+    }
+    best.map(|b| b.1)
 }

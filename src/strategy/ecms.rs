@@ -33,7 +33,7 @@
 //!
 //! **Adaptive ECMS** (Onori, Serrao, Rizzoni 2016, ch. 5): no knowledge of the
 //! cycle; s follows the SOC the car measures ([`causal`](super::causal)),
-//! from the vehicle's derived s₀ = 1/η′ ([`calibration`]), by one of three
+//! from the vehicle's derived s₀ = 1/η′ ([`calibration`](super::calibration)), by one of three
 //! laws ([`AdaptationLaw`]): continuous feedback s(t) = s₀ + k_p·e + k_i·∫e dt;
 //! the book's periodic law s_{j+1} = (s_j + s_{j−1})/2 + k_p·e(jT); or an
 //! estimate from the recent driving (after Musardo, Rizzoni et al. 2005):
@@ -46,7 +46,6 @@
 
 use serde::Serialize;
 
-use super::calibration;
 use super::causal::MeasuredSoc;
 use super::plant::plant_soc_final;
 use super::{Candidate, Observer, Plan, Problem, Strategy, StrategyError};
@@ -613,7 +612,7 @@ pub struct AdaptiveParams {
     /// The adaptation law.
     #[serde(default)]
     pub law: AdaptationLaw,
-    /// s₀; `None`: the vehicle's derived factor 1/η′ ([`calibration::derive`]).
+    /// s₀; `None`: the vehicle's derived factor 1/η′ ([`Problem::calibration`]).
     #[serde(default)]
     pub initial_factor: Option<f64>,
     /// k_p \[1/SOC\].
@@ -723,7 +722,8 @@ impl AdaptiveEcms {
         let [s_min, s_max] = self.params.factor_limits;
         match self.params.initial_factor {
             Some(s0) => Ok(s0),
-            None => Ok(calibration::derive(&problem.vehicle)
+            None => Ok(problem
+                .calibration()
                 .ok_or_else(|| {
                     StrategyError::NotApplicable(format!(
                         "vehicle `{}`: no equivalence factor can be derived (set initial_factor)",

@@ -19,6 +19,7 @@ pub mod pmp;
 pub mod preset;
 pub mod thermostat;
 
+use std::sync::OnceLock;
 use std::time::Instant;
 
 use serde::Serialize;
@@ -29,6 +30,7 @@ use crate::powertrain::stage::{InfeasibleStep, StageTable};
 use crate::powertrain::{self, BuildError, ControlSettings, DemandError, Powertrain, StepDemand};
 use crate::sim::{self, Replay, ReplayError};
 use crate::vehicle::{BatterySystem, Vehicle};
+use calibration::Calibration;
 
 /// Options of a problem.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -104,6 +106,8 @@ pub struct Problem {
     pub soc_tolerance: f64,
     /// The options it was built with.
     pub options: ProblemOptions,
+    /// The vehicle's causal calibration, derived on first use.
+    calibration: OnceLock<Option<Calibration>>,
 }
 
 impl Problem {
@@ -162,6 +166,7 @@ impl Problem {
             soc_target,
             soc_tolerance: options.soc_tolerance,
             options,
+            calibration: OnceLock::new(),
         })
     }
 
@@ -220,6 +225,14 @@ impl Problem {
                 self.soc_target - factor * e / e_batt
             }
         }
+    }
+
+    /// The vehicle's calibration for the causal controllers
+    /// ([`calibration::derive`]), derived once per problem.
+    pub fn calibration(&self) -> Option<Calibration> {
+        *self
+            .calibration
+            .get_or_init(|| calibration::derive(&self.vehicle))
     }
 
     /// Fuel lower heating value \[J/g\].

@@ -15,8 +15,8 @@
 
 use serde::Serialize;
 
-use super::causal::MeasuredSoc;
-use super::{Candidate, Observer, Plan, Problem, Strategy, StrategyError};
+use super::causal::{MeasuredSoc, rule_choice};
+use super::{Observer, Plan, Problem, Strategy, StrategyError};
 use crate::param::ParamError;
 
 /// Parameters of the OOL rule.
@@ -117,24 +117,9 @@ impl Strategy for OolRule {
             let p_chg = (p.charge_gain_kw * (reference - soc))
                 .clamp(-p.max_charge_power_kw, p.max_charge_power_kw)
                 * 1e3;
-            let pick = |engine: bool, evaluations: &mut u64| -> Option<Candidate> {
+            let pick = |engine: bool, evaluations: &mut u64| {
                 *evaluations += t.entries(k);
-                let mut best: Option<((f64, f64), Candidate)> = None;
-                for c in problem.candidates(k, soc) {
-                    if problem.powertrain.describe(d, c.control).engine_on != engine {
-                        continue;
-                    }
-                    let (pb, fuel) = (c.battery_power_w, c.fuel_g_per_s);
-                    let key = if engine {
-                        ((pb + p_chg).abs(), fuel)
-                    } else {
-                        (pb, fuel)
-                    };
-                    if best.is_none_or(|b| key < b.0) {
-                        best = Some((key, c));
-                    }
-                }
-                best.map(|b| b.1)
+                rule_choice(problem, k, soc, engine, p_chg)
             };
             let c = pick(want_engine, &mut evaluations)
                 .or_else(|| pick(!want_engine, &mut evaluations))

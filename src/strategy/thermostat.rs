@@ -12,7 +12,7 @@
 //! controls the one whose battery power is nearest −P_chg is chosen (the
 //! power split and series controls lie on the engine's or generator set's
 //! optimal line). Off, the drive is electric and braking regenerates.
-//! P_on and δ are derived from the vehicle ([`calibration::derive`]): P_on
+//! P_on and δ are derived from the vehicle ([`Problem::calibration`]): P_on
 //! where the engine's efficiency beats the electric drive priced at s₀, δ the
 //! SOC one city launch's kinetic energy is worth. SOC_r is the reference that
 //! leaves room for the kinetic energy braking will regenerate
@@ -21,9 +21,8 @@
 
 use serde::Serialize;
 
-use super::calibration;
-use super::causal::MeasuredSoc;
-use super::{Candidate, Observer, Plan, Problem, Strategy, StrategyError};
+use super::causal::{MeasuredSoc, rule_choice};
+use super::{Observer, Plan, Problem, Strategy, StrategyError};
 use crate::param::ParamError;
 
 /// Parameters of the thermostat rule.
@@ -86,7 +85,7 @@ impl Thermostat {
     /// P_on \[W\] and δ for `problem`'s vehicle: the preset's, else derived.
     fn thresholds(&self, problem: &Problem) -> Result<(f64, f64), StrategyError> {
         let p = &self.params;
-        let derived = calibration::derive(&problem.vehicle);
+        let derived = problem.calibration();
         let missing = || {
             StrategyError::NotApplicable(format!(
                 "vehicle `{}`: no thermostat thresholds can be derived (set engine_on_power_kw and soc_band)",
@@ -133,23 +132,7 @@ impl Strategy for Thermostat {
             };
             let p_chg = p_on * ((reference - soc) / band).clamp(-1.0, 1.0);
             evaluations += problem.table.entries(k);
-            let pick = |engine: bool| -> Option<Candidate> {
-                let mut best: Option<((f64, f64), Candidate)> = None;
-                for c in problem.candidates(k, soc) {
-                    if problem.powertrain.describe(d, c.control).engine_on != engine {
-                        continue;
-                    }
-                    let key = if engine {
-                        ((c.battery_power_w + p_chg).abs(), c.fuel_g_per_s)
-                    } else {
-                        (c.battery_power_w, c.fuel_g_per_s)
-                    };
-                    if best.is_none_or(|b| key < b.0) {
-                        best = Some((key, c));
-                    }
-                }
-                best.map(|b| b.1)
-            };
+            let pick = |engine: bool| rule_choice(problem, k, soc, engine, p_chg);
             let c =
                 pick(engine_on)
                     .or_else(|| pick(!engine_on))
