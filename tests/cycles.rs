@@ -32,13 +32,12 @@ fn japanese_10_15_mode_duration_and_distance() {
     assert_eq!(s.duration_s, 660.0);
     assert_eq!(c.len(), 661);
     assert!((s.max_speed_mps * 3.6 - 70.0).abs() < 1e-9);
-    // The published segment tables sum to 14685 km/h·s = 4079.2 m exactly;
-    // the published cycle distance is 4.16 km. The 1.9 % gap is between two
-    // published sources (see cycles/README.md), not a discretisation error: the
-    // first assertion is exact, the second bounds the gap so that a change of
-    // the tables that widens it fails.
-    assert!((s.distance_m - 14_685.0 / 3.6).abs() < 1e-9);
-    assert!((s.distance_m - 4160.0).abs() / 4160.0 < 0.02);
+    // The segment tables (EPA's j1015col.txt, cycles/README.md) sum to
+    // 3 × 2390 + 7825 = 14995 km/h·s = 4165.3 m exactly: the published
+    // 4.16 km, and ETH's DPM's JN1015 of 4163.6 m within 0.05 %.
+    assert!((s.distance_m - 14_995.0 / 3.6).abs() < 1e-9);
+    assert!((s.distance_m - 4160.0).abs() / 4160.0 < 0.005);
+    assert!((s.distance_m - 4163.6).abs() / 4163.6 < 0.0005);
 }
 
 #[test]
