@@ -162,6 +162,7 @@ impl From<ValidationError> for Failure {
             ValidationError::Problem(p) => Self::from(p),
             ValidationError::Preset(p) => Self::from(p),
             ValidationError::NotValidated(_) => Self::input(e),
+            ValidationError::Stopped => Self::Stopped,
             ValidationError::Trace(_)
             | ValidationError::WarmUp { .. }
             | ValidationError::Strategy { .. } => Self::Strategy(e.to_string()),

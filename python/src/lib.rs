@@ -398,7 +398,8 @@ fn bench_json(
 
 /// `hevopt validate`: the EPA procedures on the validated presets (all when
 /// `vehicles` is None) with `strategies` (None: DP, ECMS, A-ECMS), against
-/// EPA's measurements, as JSON text (`docs/validation.md`).
+/// EPA's measurements, as JSON text (`docs/validation.md`). Stops between
+/// tests on Ctrl-C (KeyboardInterrupt).
 #[pyfunction]
 #[pyo3(signature = (vehicles = None, strategies = None, threads = None))]
 fn validate_json(
@@ -414,9 +415,9 @@ fn validate_json(
             .map(|s| s.to_string())
             .collect()
     });
-    let rows = interruptible(py, threads, |_| {
+    let rows = interruptible(py, threads, |stop| {
         let names: Vec<&str> = strategies.iter().map(String::as_str).collect();
-        validation::validate(&presets, &names).map_err(Failure::from)
+        validation::validate_until(&presets, &names, stop).map_err(Failure::from)
     })?;
     Ok(validation::to_json(&rows))
 }

@@ -1,4 +1,4 @@
-"""Ctrl-C stops a long benchmark between runs: KeyboardInterrupt, not a hang."""
+"""Ctrl-C stops a long benchmark or validation between runs: KeyboardInterrupt, not a hang."""
 
 from __future__ import annotations
 
@@ -7,13 +7,21 @@ import subprocess
 import sys
 import time
 
+import pytest
 
-def test_ctrl_c_interrupts_a_long_bench():
+
+# Each bound is well below the whole call on one thread (bench ≈ 160 s,
+# validate ≈ 75 s here) and well above one run (validate's longest, a DP on
+# FTP-75 with its warm-up plans, ≈ 15 s).
+@pytest.mark.parametrize(
+    "call, bound_s", [("hevopt.bench(threads=1)", 120), ("hevopt.validate(threads=1)", 45)]
+)
+def test_ctrl_c_interrupts_a_long_run(call, bound_s):
     script = (
         "import hevopt, sys\n"
         "print('started', flush=True)\n"
         "try:\n"
-        "    hevopt.bench(threads=1)\n"
+        f"    {call}\n"
         "except KeyboardInterrupt:\n"
         "    print('interrupted', flush=True)\n"
         "    sys.exit(3)\n"
@@ -24,9 +32,9 @@ def test_ctrl_c_interrupts_a_long_bench():
     time.sleep(2.0)
     p.send_signal(signal.SIGINT)
     try:
-        code = p.wait(timeout=120)
+        code = p.wait(timeout=bound_s)
     except subprocess.TimeoutExpired:
         p.kill()
-        raise AssertionError("the benchmark did not stop on SIGINT")
+        raise AssertionError(f"{call} did not stop on SIGINT")
     assert code == 3
     assert "interrupted" in p.stdout.read()

@@ -28,6 +28,8 @@
 //!   their fuel (J1711 accepts the uncorrected figure when |NEC| ≤ 1 % of
 //!   the fuel energy; the correction is then below that).
 
+use std::sync::atomic::{AtomicBool, Ordering};
+
 use serde::Serialize;
 
 use crate::components::thermal::EngineThermal;
@@ -220,6 +222,9 @@ pub enum ValidationError {
     /// A strategy preset does not load.
     #[error(transparent)]
     Preset(#[from] strategy::preset::PresetError),
+    /// Stopped before every run was made ([`validate_until`]).
+    #[error("stopped before every run was made")]
+    Stopped,
 }
 
 /// The measured rows of `validation/epa_tests.csv`.
@@ -685,10 +690,12 @@ enum WarmUpError {
     Diverged,
 }
 
-/// Runs `measurement`'s test on its preset with every strategy of `strategies`.
+/// Runs `measurement`'s test on its preset with every strategy of
+/// `strategies`, stopping between strategies once `stop` is set.
 pub fn validate_one(
     measurement: &Measurement,
     strategies: &[&str],
+    stop: &AtomicBool,
 ) -> Result<Vec<ValidationRow>, ValidationError> {
     let vehicle = measurement.on_its_dynamometer(Vehicle::preset(&measurement.preset)?);
     let four_bags = measurement.bags_mpg.len() >= 4;
@@ -719,6 +726,9 @@ pub fn validate_one(
         vec![Box::new(GearOnly)]
     };
     for chosen in &chosen_all {
+        if stop.load(Ordering::Acquire) {
+            return Err(ValidationError::Stopped);
+        }
         let name = chosen.name();
         let fail = |source| ValidationError::Strategy {
             preset: measurement.preset.clone(),
@@ -811,6 +821,17 @@ pub fn validate(
     presets: &[String],
     strategies: &[&str],
 ) -> Result<Vec<ValidationRow>, ValidationError> {
+    validate_until(presets, strategies, &AtomicBool::new(false))
+}
+
+/// [`validate`], stopping between runs once `stop` is set: the runs under
+/// way finish, no other starts, and the result is
+/// [`ValidationError::Stopped`].
+pub fn validate_until(
+    presets: &[String],
+    strategies: &[&str],
+    stop: &AtomicBool,
+) -> Result<Vec<ValidationRow>, ValidationError> {
     use rayon::prelude::*;
     let all = measurements()?;
     for p in presets {
@@ -824,7 +845,7 @@ pub fn validate(
         .collect();
     let per_test: Vec<Vec<ValidationRow>> = chosen
         .par_iter()
-        .map(|m| validate_one(m, strategies))
+        .map(|m| validate_one(m, strategies, stop))
         .collect::<Result<_, _>>()?;
     let mut rows: Vec<ValidationRow> = per_test.into_iter().flatten().collect();
     let order = |r: &ValidationRow| {
