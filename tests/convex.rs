@@ -69,6 +69,9 @@ fn convex_is_within_one_percent_of_dp_on_p2_and_series() {
                 "{vehicle}/{cycle}: convex {c:.2} g, DP {d:.2} g"
             );
             assert_eq!(facts.solver_status, "Solved");
+            // Aimed by the plant's offset on the mode plan, the first solve
+            // lands in the window (measured: all 20 benchmark pairs).
+            assert_eq!(facts.solves, 1, "{vehicle}/{cycle}");
             assert!(
                 facts.relaxation_tight,
                 "{vehicle}/{cycle}: cone slack {} W at step {}",

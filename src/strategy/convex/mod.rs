@@ -38,16 +38,18 @@
 //!
 //! **Back to controls.** At each step the mode's control whose embedded SOC
 //! step lands nearest the optimum's energy trajectory (so rounding errors do
-//! not accumulate); the plan is replayed on the plant like every strategy, and
-//! when the plant misses the target window the final energy is shifted by the
-//! measured offset and the program solved again (as DP does).
+//! not accumulate); the plan is replayed on the plant like every strategy. The
+//! first solve aims the final energy at the target shifted by the plant's
+//! offset from the embedded model on the mode plan; when the plant still
+//! misses the target window the aim is shifted by the measured miss and the
+//! program solved again (as DP does).
 
 use clarabel::solver::SolverStatus;
 use serde::Serialize;
 
 use super::dp::{Dp, DpParams};
 use super::ool::{OolParams, OolRule};
-use super::plant::plan_on_plant;
+use super::plant::{plan_on_plant, plant_soc_final};
 use super::{Observer, Plan, Problem, Strategy, StrategyError};
 use crate::fit::{ConvexQuadratic, engine_fuel_fit};
 use crate::param::ParamError;
@@ -284,6 +286,18 @@ fn track(problem: &Problem, models: &[StepModel], solved: &Solved, plan: &[usize
         .collect()
 }
 
+/// The embedded model's final SOC after `controls` (a control the stage
+/// table lacks, or a step outside the window, holds the SOC).
+fn embedded_soc_final(problem: &Problem, controls: &[usize]) -> f64 {
+    controls
+        .iter()
+        .enumerate()
+        .fold(problem.soc_initial, |soc, (k, &u)| {
+            let p = problem.table.get(k, u).map_or(0.0, |e| e.1);
+            problem.next_soc(k, soc, p).unwrap_or(soc)
+        })
+}
+
 /// The fuel the starts of the mode plan `modes` burn synchronising the
 /// engine \[g\] (a P2's, [`Problem::start_fuel_g`]): the modes fix where the
 /// engine starts, so it is a constant of the program, added to its optimum.
@@ -405,9 +419,15 @@ impl Convex {
             .map_err(ConvexError::from)?;
         let dt = &problem.table.dt_s;
         let target = problem.soc_target;
+        // The plant's offset from the embedded model, first measured on the
+        // mode plan (whose SOC trajectory the optimum stays near): the first
+        // solve then usually lands in the plant's window.
+        let first_aim = (target + embedded_soc_final(problem, mode_controls)
+            - plant_soc_final(problem, mode_controls)?)
+        .clamp(battery.soc_min, battery.soc_max);
         let corrected = plan_on_plant(problem, |miss| {
             // The last aim moved by the plant's miss of the target.
-            let aim = miss.map_or(target, |m| {
+            let aim = miss.map_or(first_aim, |m| {
                 (m.embedded_final + (target - m.plant_final))
                     .clamp(battery.soc_min, battery.soc_max)
             });
