@@ -70,7 +70,9 @@ fn convex_is_within_one_percent_of_dp_on_p2_and_series() {
             );
             assert_eq!(facts.solver_status, "Solved");
             // Aimed by the plant's offset on the mode plan, the first solve
-            // lands in the window (measured: all 20 benchmark pairs).
+            // lands in the window (measured: all 20 benchmark pairs). A
+            // second solve would still be correct, but it means the aim has
+            // lost its accuracy: look at why before relaxing this.
             assert_eq!(facts.solves, 1, "{vehicle}/{cycle}");
             assert!(
                 facts.relaxation_tight,

@@ -298,7 +298,7 @@ def validate(
     ``docs/validation.md``.
 
     A pandas DataFrame when pandas is installed (or ``as_pandas=True``), else
-    a list of dicts. Ctrl-C stops it between tests (KeyboardInterrupt).
+    a list of dicts. Ctrl-C stops it between runs (KeyboardInterrupt).
     """
     rows = json.loads(_hevopt.validate_json(vehicles, strategies, threads))["rows"]
     return _rows_or_frame(rows, as_pandas)

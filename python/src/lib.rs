@@ -399,7 +399,7 @@ fn bench_json(
 /// `hevopt validate`: the EPA procedures on the validated presets (all when
 /// `vehicles` is None) with `strategies` (None: DP, ECMS, A-ECMS), against
 /// EPA's measurements, as JSON text (`docs/validation.md`). Stops between
-/// tests on Ctrl-C (KeyboardInterrupt).
+/// runs on Ctrl-C (KeyboardInterrupt).
 #[pyfunction]
 #[pyo3(signature = (vehicles = None, strategies = None, threads = None))]
 fn validate_json(

@@ -691,12 +691,15 @@ enum WarmUpError {
 }
 
 /// Runs `measurement`'s test on its preset with every strategy of
-/// `strategies`, stopping between strategies once `stop` is set.
+/// `strategies`; once `stop` is set, no further run starts.
 pub fn validate_one(
     measurement: &Measurement,
     strategies: &[&str],
     stop: &AtomicBool,
 ) -> Result<Vec<ValidationRow>, ValidationError> {
+    if stop.load(Ordering::Acquire) {
+        return Err(ValidationError::Stopped);
+    }
     let vehicle = measurement.on_its_dynamometer(Vehicle::preset(&measurement.preset)?);
     let four_bags = measurement.bags_mpg.len() >= 4;
     let test = test_cycle(measurement.procedure, four_bags)?;
@@ -845,6 +848,7 @@ pub fn validate_until(
         .collect();
     let per_test: Vec<Vec<ValidationRow>> = chosen
         .par_iter()
+        .with_max_len(1)
         .map(|m| validate_one(m, strategies, stop))
         .collect::<Result<_, _>>()?;
     let mut rows: Vec<ValidationRow> = per_test.into_iter().flatten().collect();

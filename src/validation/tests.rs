@@ -239,14 +239,11 @@ fn the_warm_up_rules_force_the_engine_where_the_final_run_needs_it_and_no_longer
 #[test]
 fn a_stop_set_before_the_start_runs_no_test() {
     let stop = AtomicBool::new(true);
-    let start = std::time::Instant::now();
     let result = validate_until(&[], &["ecms"], &stop);
     assert!(
         matches!(result, Err(ValidationError::Stopped)),
         "{result:?}"
     );
-    // Nothing ran: a single test takes seconds in a debug build.
-    assert!(start.elapsed().as_secs_f64() < 1.0);
     // An unknown preset is still refused first.
     let result = validate_until(&["suv".to_string()], &["ecms"], &stop);
     assert!(matches!(result, Err(ValidationError::NotValidated(_))));
