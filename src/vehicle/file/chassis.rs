@@ -6,7 +6,7 @@ use toml::Spanned;
 use super::Num;
 use super::check::Checker;
 use crate::components::wheel::{BrakeBlending, DrivenAxle, Wheels};
-use crate::roadload::{LBF_N, MPH_MPS, Resistance};
+use crate::roadload::Resistance;
 use crate::vehicle::VehicleError;
 
 #[derive(Deserialize)]
@@ -109,14 +109,13 @@ pub(super) fn resistance(
             },
         });
     }
-    let (keys, scale, set) = if sets[1] {
+    let (keys, set) = if sets[1] {
         (
             [
                 "coastdown_a_n",
                 "coastdown_b_n_per_mps",
                 "coastdown_c_n_per_mps2",
             ],
-            [1.0, 1.0, 1.0],
             si,
         )
     } else {
@@ -126,7 +125,6 @@ pub(super) fn resistance(
                 "target_b_lbf_per_mph",
                 "target_c_lbf_per_mph2",
             ],
-            [LBF_N, LBF_N / MPH_MPS, LBF_N / (MPH_MPS * MPH_MPS)],
             epa,
         )
     };
@@ -139,12 +137,16 @@ pub(super) fn resistance(
             check.range(&x, &key, -1e4, true, 1e4)?
         } else {
             check.non_negative(&x, &key, 1e5)?
-        } * scale[i];
+        };
     }
-    Ok(Resistance::Coastdown {
-        a_n: v[0],
-        b_n_per_mps: v[1],
-        c_n_per_mps2: v[2],
+    Ok(if sets[1] {
+        Resistance::Coastdown {
+            a_n: v[0],
+            b_n_per_mps: v[1],
+            c_n_per_mps2: v[2],
+        }
+    } else {
+        Resistance::from_epa_target(v)
     })
 }
 
